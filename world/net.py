@@ -1,0 +1,149 @@
+"""Zenoh plumbing shared by every process: session configuration and the asyncio bridge.
+
+Zenoh calls back on its own threads.  Everything here hands a sample to the event loop
+with ``loop.call_soon_threadsafe`` and never blocks or calls Zenoh from a callback
+(DESIGN.md, "Thread to task mapping").
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+LEASE_MS = 3000
+"""Short lease, so a hung or partitioned robot's liveliness token goes within seconds."""
+
+
+@dataclass(frozen=True)
+class NetOptions:
+    """How a process joins the Zenoh network (see `add_arguments`)."""
+
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    config_file: str | None = None
+    mode: str = "peer"
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def add_arguments(
+    parser: Any,
+    *,
+    listen_default: tuple[str, ...] = (),
+    connect_default: tuple[str, ...] = (DEFAULT_ENDPOINT,),
+) -> None:
+    """The connection flags every entry point shares."""
+    g = parser.add_argument_group("network (Eclipse Zenoh)")
+    g.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        default=None,
+        help=f"endpoint to connect to, repeatable (default: {', '.join(connect_default) or 'none'})",
+    )
+    g.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        default=None,
+        help=f"endpoint to listen on, repeatable (default: {', '.join(listen_default) or 'an ephemeral loopback port'})",
+    )
+    g.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        default=None,
+        help="a Zenoh JSON5 config file; --connect and --listen override its endpoints",
+    )
+    g.add_argument(
+        "--mode",
+        choices=("peer", "client", "router"),
+        default="peer",
+        help="Zenoh session mode (default: peer)",
+    )
+    parser.set_defaults(_listen_default=listen_default, _connect_default=connect_default)
+
+
+def options_from_args(args: Any) -> NetOptions:
+    connect = tuple(args.connect) if args.connect else tuple(args._connect_default)
+    listen = tuple(args.listen) if args.listen else tuple(args._listen_default)
+    if args.zenoh_config and not args.connect:
+        connect = ()
+    return NetOptions(connect=connect, listen=listen, config_file=args.zenoh_config, mode=args.mode)
+
+
+def make_config(opts: NetOptions) -> zenoh.Config:
+    """Explicit endpoints, multicast scouting off, short lease."""
+    if opts.config_file:
+        if not Path(opts.config_file).is_file():
+            raise FileNotFoundError(f"Zenoh config file {opts.config_file} does not exist")
+        conf = zenoh.Config.from_file(opts.config_file)
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+        conf.insert_json5("transport/link/tx/keep_alive", "4")
+    conf.insert_json5("mode", json.dumps(opts.mode))
+    if opts.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(opts.connect)))
+    listen = list(opts.listen) or (
+        ["tcp/127.0.0.1:0"] if opts.mode == "peer" and not opts.config_file else []
+    )
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+    for key, value in opts.extra.items():
+        conf.insert_json5(key, json.dumps(value))
+    return conf
+
+
+def open_session(opts: NetOptions) -> zenoh.Session:
+    return zenoh.open(make_config(opts))
+
+
+def to_loop(loop: asyncio.AbstractEventLoop, fn: Callable[[Any], None]) -> Callable[[Any], None]:
+    """A Zenoh callback that only schedules `fn(sample)` on the event loop."""
+
+    def callback(item: Any) -> None:
+        # The loop may have closed while Zenoh was shutting down.
+        with contextlib.suppress(RuntimeError):
+            loop.call_soon_threadsafe(fn, item)
+
+    return callback
+
+
+async def query(
+    session: zenoh.Session,
+    key: str,
+    payload: bytes | None = None,
+    timeout: float = 2.0,
+    attachment: bytes | None = None,
+) -> list[zenoh.Reply]:
+    """A Zenoh get awaited on the event loop; returns every reply that came before `timeout`."""
+    loop = asyncio.get_running_loop()
+    replies: list[zenoh.Reply] = []
+    finished = loop.create_future()
+
+    def finish() -> None:
+        if not finished.done():
+            finished.set_result(None)
+
+    def on_drop() -> None:
+        with contextlib.suppress(RuntimeError):
+            loop.call_soon_threadsafe(finish)
+
+    session.get(
+        key,
+        zenoh.handlers.Callback(to_loop(loop, replies.append), on_drop),
+        payload=payload,
+        timeout=timeout,
+        attachment=attachment,
+        target=zenoh.QueryTarget.ALL,
+    )
+    await finished
+    return replies

@@ -1,0 +1,83 @@
+"""Scenario construction: seeded cube placement, scenario files, robot start poses."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from world.errors import ScenarioError
+from world.model import NoiseModel, Pose, RobotModel, Scenario
+
+MAX_PLACEMENT_TRIES = 200_000
+
+
+def generate(
+    width: float = 2.0,
+    height: float = 2.0,
+    cubes: int = 30,
+    seed: int = 0,
+    cube_size: float = 0.05,
+    noise: NoiseModel | None = None,
+) -> Scenario:
+    """Place `cubes` cubes uniformly at random without overlap, anywhere in the arena.
+
+    Cubes may touch the walls, as the thesis' hardest case (chapter 8: cubes close to
+    walls are hard to collect); the only gap kept is the cube's own half diagonal, so a
+    rotated cube still fits inside.
+    """
+    if cubes < 0:
+        raise ScenarioError("the number of cubes cannot be negative")
+    rng = np.random.default_rng(seed)
+    half_diag = cube_size * math.sqrt(2) / 2
+    if width <= 2 * half_diag or height <= 2 * half_diag:
+        raise ScenarioError(f"arena {width}x{height} m is too small for a cube")
+    placed: list[Pose] = []
+    min_gap = 2 * half_diag
+    tries = 0
+    while len(placed) < cubes:
+        tries += 1
+        if tries > MAX_PLACEMENT_TRIES:
+            raise ScenarioError(f"cannot place {cubes} cubes without overlap in {width}x{height} m")
+        x = float(rng.uniform(half_diag, width - half_diag))
+        y = float(rng.uniform(half_diag, height - half_diag))
+        if all(math.hypot(x - p.x, y - p.y) >= min_gap for p in placed):
+            placed.append(Pose(x, y, float(rng.uniform(-math.pi, math.pi))))
+    return Scenario(
+        width=width,
+        height=height,
+        cube_size=cube_size,
+        cubes=tuple(placed),
+        noise=noise or NoiseModel(),
+        seed=seed,
+    )
+
+
+def load(path: str | Path) -> Scenario:
+    """Read a scenario file (JSON; format in docs/protocol.md, section 'Scenario files')."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ScenarioError(f"cannot read scenario {path}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario {path} must hold a JSON object")
+    return Scenario.from_json(data)
+
+
+def free_pose(
+    scenario_width: float,
+    scenario_height: float,
+    occupied: list[tuple[float, float, float]],
+    robot: RobotModel,
+    rng: np.random.Generator,
+) -> Pose:
+    """A random pose whose body overlaps nothing in `occupied` ((x, y, radius) circles)."""
+    margin = robot.radius_m + 0.02
+    for _ in range(10_000):
+        x = float(rng.uniform(margin, scenario_width - margin))
+        y = float(rng.uniform(margin, scenario_height - margin))
+        if all(math.hypot(x - ox, y - oy) >= robot.radius_m + r + 0.02 for ox, oy, r in occupied):
+            return Pose(x, y, float(rng.uniform(-math.pi, math.pi)))
+    raise ScenarioError("no free pose left in the arena for another robot")

@@ -1,0 +1,643 @@
+"""`swarm-world`: the simulation served over Zenoh, with its clock and robot lifecycle.
+
+Everything runs on one asyncio loop: Zenoh callbacks only schedule work on it, so the
+simulation is single-threaded and a query is answered between physics steps.  The
+protocol (keys, payloads, lockstep rounds) is specified in docs/protocol.md.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import hmac
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from world import checkpoint, protocol, scenario, snapshot
+from world.errors import AuthError, PayloadError, UnknownRobotError, WorldError
+from world.guard import Rejections, TokenBucket
+from world.model import Pose
+from world.net import to_loop
+from world.protocol import Keys, dumps, get_float, get_pose, get_str, loads
+from world.sim import ALIVE, INERT, Simulation
+
+log = logging.getLogger("swarm.world")
+JSON = zenoh.Encoding.APPLICATION_JSON
+MASS_DROP_WINDOW_S = 0.5
+MASS_DROP_HOLD_S = 30.0
+QUERY_RATE_PER_ROBOT = 2000.0
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Run-time settings of one world server (flags of `swarm-world`)."""
+
+    admin_token: str
+    mode: str = "lockstep"
+    speed: float = 1.0
+    straggler_timeout: float = 2.0
+    max_skip: float = 0.25
+    truth_hz: float = 5.0
+    links_hz: float = 5.0
+    checkpoint_path: str | None = None
+    checkpoint_every: float | None = None
+    remove_dead: bool = False
+    remove_grace_s: float = 2.0
+    snapshot_at_exit: str | None = None
+    stop_after_sim: float | None = None
+
+
+class WorldServer:
+    """Owns the simulation and answers every world key."""
+
+    def __init__(self, sim: Simulation, keys: Keys, session: zenoh.Session, config: WorldConfig):
+        self.sim, self.keys, self.session, self.config = sim, keys, session, config
+        self.speed = config.speed
+        self.paused = False
+        self.seq = 0
+        self.live_tokens: set[int] = set()
+        self.stragglers: set[int] = set()
+        self.straggler_events = 0
+        self.rejections = Rejections(log)
+        self._acks: dict[int, float | None] = {}
+        self._expected: set[int] = set()
+        self._barrier = asyncio.Event()
+        self._unpaused = asyncio.Event()
+        self._unpaused.set()
+        self._stop = asyncio.Event()
+        self._rate: dict[int, TokenBucket] = {}
+        self._recent_drops: list[float] = []
+        self._hold_removal_until = 0.0
+        self._removals: dict[int, asyncio.TimerHandle] = {}
+        self._next_truth = sim.t
+        self._next_links = sim.t
+        self._next_checkpoint = sim.t + (config.checkpoint_every or math.inf)
+        self._rebase = True
+        self._declared: list[Any] = []
+
+    # set-up ----------------------------------------------------------------------------------
+    def declare(self, loop: asyncio.AbstractEventLoop) -> None:
+        s, k = self.session, self.keys
+        self._pub_clock = s.declare_publisher(k.clock, encoding=JSON)
+        self._pub_truth = s.declare_publisher(k.truth, encoding=JSON)
+        self._pub_metrics = s.declare_publisher(k.metrics, encoding=JSON)
+        self._pub_links = s.declare_publisher(k.links, encoding=JSON)
+        self._pub_events = s.declare_publisher(k.events, encoding=JSON)
+        q = s.declare_queryable
+        self._declared += [
+            self._pub_clock,
+            self._pub_truth,
+            self._pub_metrics,
+            self._pub_links,
+            self._pub_events,
+            q(
+                f"{k.root}/robot/*/register",
+                to_loop(loop, self._guarded("register", self._on_register)),
+            ),
+            q(f"{k.root}/robot/*/drive", to_loop(loop, self._guarded("drive", self._on_drive))),
+            q(
+                f"{k.root}/robot/*/sensor/*",
+                to_loop(loop, self._guarded("sensor", self._on_sensor)),
+            ),
+            q(f"{k.root}/admin/*", to_loop(loop, self._guarded("admin", self._on_admin))),
+            s.declare_subscriber(f"{k.root}/robot/*/ack", to_loop(loop, self._on_ack)),
+            s.liveliness().declare_subscriber(
+                f"{k.root}/alive/*", to_loop(loop, self._on_token), history=True
+            ),
+            s.liveliness().declare_token(k.world_alive),
+        ]
+
+    def close(self) -> None:
+        for handle in self._removals.values():
+            handle.cancel()
+        for entity in reversed(self._declared):
+            with contextlib.suppress(zenoh.ZError):
+                entity.undeclare()
+        self._declared.clear()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._barrier.set()
+
+    # main loop -------------------------------------------------------------------------------
+    async def run(self) -> None:
+        self.declare(asyncio.get_running_loop())
+        self.event("world_started", detail={"mode": self.config.mode, "t": self.sim.t})
+        log.info(
+            "world %r up: %s clock, %d cubes, arena %.2fx%.2f m",
+            self.keys.world,
+            self.config.mode,
+            len(self.sim.arena.cubes),
+            self.sim.scenario.width,
+            self.sim.scenario.height,
+        )
+        try:
+            while not self._stop.is_set():
+                if not self._unpaused.is_set():
+                    self._publish_clock()
+                    await self._wait_unpaused()
+                    continue
+                if self.config.mode == "lockstep":
+                    await self._lockstep_round()
+                else:
+                    await self._realtime_slice()
+                limit = self.config.stop_after_sim
+                if limit is not None and self.sim.t >= limit:
+                    log.info("simulated time limit %.1f s reached", limit)
+                    break
+        finally:
+            self._finish()
+
+    async def _wait_unpaused(self) -> None:
+        stop = asyncio.ensure_future(self._stop.wait())
+        resume = asyncio.ensure_future(self._unpaused.wait())
+        try:
+            await asyncio.wait({stop, resume}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            stop.cancel()
+            resume.cancel()
+        self._rebase = True
+
+    async def _lockstep_round(self) -> None:
+        """One barrier round: publish the tick, wait for acks, skip to the earliest request."""
+        self.seq += 1
+        self._acks = {}
+        self._expected = {
+            rid
+            for rid, rec in self.sim.robots.items()
+            if rec.status == ALIVE and rid not in self.stragglers
+        }
+        self._barrier.clear()
+        self._publish_clock()
+        if self._expected:
+            try:
+                async with asyncio.timeout(self.config.straggler_timeout):
+                    await self._barrier.wait()
+            except TimeoutError:
+                late = self._expected - set(self._acks)
+                self.stragglers |= late
+                self.straggler_events += len(late)
+                for rid in sorted(late):
+                    self.event("straggler", rid, {"seq": self.seq})
+                log.warning(
+                    "lockstep: skipping straggler(s) %s after %.1f s",
+                    sorted(late),
+                    self.config.straggler_timeout,
+                )
+        else:
+            await asyncio.sleep(self.sim.dt / self.speed)
+        if self._stop.is_set():
+            return
+        if not self._expected:
+            self._advance(1)  # an empty world keeps realtime pace, one step per dt / speed
+            return
+        dt = self.sim.dt
+        requests = [t for t in self._acks.values() if t is not None]
+        target = min(requests) if requests else self.sim.t + self.config.max_skip
+        target = min(max(target, self.sim.t + dt), self.sim.t + max(self.config.max_skip, dt))
+        self._advance(max(1, math.ceil((target - self.sim.t) / dt - 1e-6)))
+
+    async def _realtime_slice(self) -> None:
+        now = time.monotonic()
+        if self._rebase:
+            self._wall0, self._sim0, self._rebase = now, self.sim.t, False
+        target = self._sim0 + (now - self._wall0) * self.speed
+        if target - self.sim.t > max(0.5, 0.5 * self.speed):
+            log.warning(
+                "realtime: world is %.2f s behind, dropping the backlog", target - self.sim.t
+            )
+            self._wall0, self._sim0 = now, self.sim.t
+            target = self.sim.t
+        steps = int((target - self.sim.t) / self.sim.dt + 1e-9)
+        if steps:
+            self._advance(steps)
+        self._publish_clock()
+        due = (self.sim.t + self.sim.dt - self._sim0) / self.speed + self._wall0
+        await asyncio.sleep(max(0.005, due - time.monotonic()))
+
+    def _advance(self, steps: int) -> None:
+        for _ in range(steps):
+            self.sim.step()
+            self._periodic()
+
+    def _periodic(self) -> None:
+        t = self.sim.t
+        if t >= self._next_truth - 1e-9:
+            self._next_truth = t + 1.0 / self.config.truth_hz
+            self._pub_truth.put(dumps(self.sim.truth()))
+            self._pub_metrics.put(dumps(self.metrics()))
+        if t >= self._next_links - 1e-9:
+            self._next_links = t + 1.0 / self.config.links_hz
+            self._pub_links.put(dumps(self.links()))
+        if t >= self._next_checkpoint - 1e-9 and self.config.checkpoint_path:
+            self._next_checkpoint = t + (self.config.checkpoint_every or math.inf)
+            checkpoint.save(self.sim, self.config.checkpoint_path)
+
+    def _publish_clock(self) -> None:
+        self._pub_clock.put(
+            dumps(
+                {
+                    "v": protocol.PROTOCOL_VERSION,
+                    "t": self.sim.t,
+                    "seq": self.seq,
+                    "dt": self.sim.dt,
+                    "mode": self.config.mode,
+                    "speed": self.speed,
+                    "paused": not self._unpaused.is_set(),
+                    "wall": time.time(),
+                }
+            )
+        )
+
+    def _finish(self) -> None:
+        if self.config.snapshot_at_exit:
+            snapshot.write_png(self.sim.truth(), self.config.snapshot_at_exit)
+        if self.config.checkpoint_path:
+            checkpoint.save(self.sim, self.config.checkpoint_path)
+        self.event("world_stopped")
+
+    # observers -------------------------------------------------------------------------------
+    def metrics(self) -> dict[str, Any]:
+        stats = self.sim.cluster_stats()
+        statuses = [r.status for r in self.sim.robots.values()]
+        return {
+            "t": self.sim.t,
+            "seq": self.seq,
+            "cubes": stats.cubes,
+            "clusters": stats.clusters,
+            "largest": stats.largest,
+            "largest_fraction": stats.largest_fraction,
+            "single_cluster": stats.single_cluster,
+            "link_distance": self.sim.scenario.cube_size * self.sim.link_factor,
+            "robots_alive": statuses.count(ALIVE),
+            "robots_inert": statuses.count(INERT),
+            "stragglers": sorted(self.stragglers),
+            "straggler_events": self.straggler_events,
+            "rejected": dict(self.rejections.counts),
+            "rejected_total": self.rejections.total,
+        }
+
+    def links(self) -> dict[str, Any]:
+        """Pairwise true distances of live robots: the radio channel model's input."""
+        ids = sorted(rid for rid, r in self.sim.robots.items() if r.status == ALIVE)
+        poses = [self.sim.arena.robot_pose(i) for i in ids]
+        dist = [
+            round(math.hypot(a.x - b.x, a.y - b.y), 3)
+            for i, a in enumerate(poses)
+            for b in poses[i + 1 :]
+        ]
+        return {"t": self.sim.t, "ids": ids, "d": dist}
+
+    def event(
+        self, name: str, robot_id: int | None = None, detail: dict[str, Any] | None = None
+    ) -> None:
+        msg: dict[str, Any] = {"event": name, "t": self.sim.t, "wall": time.time()}
+        if robot_id is not None:
+            msg["id"] = robot_id
+        if detail:
+            msg["detail"] = detail
+        with contextlib.suppress(zenoh.ZError, AttributeError):
+            self._pub_events.put(dumps(msg))
+
+    # listeners -------------------------------------------------------------------------------
+    def _guarded(
+        self, listener: str, handler: Callable[[zenoh.Query], Any]
+    ) -> Callable[[zenoh.Query], None]:
+        """Run a query handler; any bad input becomes an error reply and a counted rejection."""
+
+        def run(query: zenoh.Query) -> None:
+            try:
+                reply = handler(query)
+                if isinstance(reply, tuple):
+                    body, attachment = reply
+                    query.reply(query.key_expr, body, attachment=attachment)
+                else:
+                    query.reply(query.key_expr, dumps(reply), encoding=JSON)
+            except (PayloadError, AuthError, UnknownRobotError) as exc:
+                self.rejections.reject(listener, f"{query.key_expr}: {exc}")
+                query.reply_err(dumps({"error": type(exc).__name__, "message": str(exc)}))
+            except WorldError as exc:
+                query.reply_err(dumps({"error": type(exc).__name__, "message": str(exc)}))
+            except Exception as exc:  # a peer must never crash the world
+                log.exception("unexpected error on %s", query.key_expr)
+                self.rejections.reject(listener, f"internal error: {exc}")
+                with contextlib.suppress(zenoh.ZError):
+                    query.reply_err(dumps({"error": "InternalError", "message": str(exc)}))
+            finally:
+                query.drop()
+
+        return run
+
+    def _payload(
+        self, query: zenoh.Query, limit: int = protocol.MAX_COMMAND_BYTES
+    ) -> dict[str, Any]:
+        if query.payload is None:
+            return {}
+        return loads(query.payload.to_bytes(), limit)
+
+    def _authorise(self, robot_id: int, msg: dict[str, Any]) -> None:
+        rec = self.sim.record(robot_id)
+        secret = get_str(msg, "secret", max_len=128)
+        if not hmac.compare_digest(secret, rec.secret):
+            raise AuthError(f"wrong secret for robot {robot_id}")
+        bucket = self._rate.setdefault(
+            robot_id, TokenBucket(QUERY_RATE_PER_ROBOT, QUERY_RATE_PER_ROBOT)
+        )
+        if not bucket.allow():
+            raise PayloadError(f"robot {robot_id} exceeds {QUERY_RATE_PER_ROBOT:.0f} requests/s")
+        if rec.status == INERT:
+            if robot_id not in self.live_tokens:
+                raise AuthError(f"robot {robot_id} has no liveliness token; its body is inert")
+            self._revive(robot_id, "robot_revived")
+
+    def _revive(self, robot_id: int, event: str) -> None:
+        self.sim.spawn(robot_id)
+        self.stragglers.discard(robot_id)
+        handle = self._removals.pop(robot_id, None)
+        if handle:
+            handle.cancel()
+        self.event(event, robot_id)
+        log.info("robot %d: %s", robot_id, event.replace("_", " "))
+
+    def _on_register(self, query: zenoh.Query) -> dict[str, Any]:
+        rid = protocol.robot_id_from_key(str(query.key_expr), "robot")
+        msg = self._payload(query)
+        secret = get_str(msg, "secret", max_len=128, default="")
+        pose = Pose(*get_pose(msg, "pose", bound=100.0)) if msg.get("pose") is not None else None
+        if pose is not None and not (
+            0 < pose.x < self.sim.scenario.width and 0 < pose.y < self.sim.scenario.height
+        ):
+            raise PayloadError(f"requested pose {pose.as_list()} is outside the arena")
+        if rid not in self.live_tokens:
+            raise AuthError(f"robot {rid} has no liveliness token at {self.keys.alive(rid)}")
+        rec = self.sim.robots.get(rid)
+        if rec is not None:
+            owner = bool(secret) and hmac.compare_digest(secret, rec.secret)
+            if rec.status == ALIVE and not owner:
+                raise AuthError(f"robot id {rid} is live in another process")
+            if not owner:
+                rec.secret = secret_for_takeover()
+            self._revive(rid, "robot_reclaimed" if owner else "robot_taken_over")
+        else:
+            rec = self.sim.spawn(rid, pose)
+            self.event("robot_joined", rid)
+            log.info("robot %d joined at %s", rid, self.sim.arena.robot_pose(rid).as_list())
+        m = self.sim.model
+        return {
+            "ok": True,
+            "id": rid,
+            "secret": rec.secret,
+            "t": self.sim.t,
+            "dt": self.sim.dt,
+            "mode": self.config.mode,
+            "odometry": list(self.sim.odometry(rid)),
+            "model": {
+                "radius": m.radius_m,
+                "psd_max": m.psd.max_range_m,
+                "psd_angles_deg": list(m.psd.angles_deg),
+                "camera": [m.camera.height, m.camera.width],
+            },
+        }
+
+    def _on_drive(self, query: zenoh.Query) -> dict[str, Any]:
+        rid = protocol.robot_id_from_key(str(query.key_expr), "robot")
+        msg = self._payload(query)
+        self._authorise(rid, msg)
+        c = self.sim.record(rid).controller
+        cmd = get_str(
+            msg, "cmd", choices=("speed", "straight", "turn", "curve", "stop", "state", "set_pose")
+        )
+        big = 1e3
+        if cmd == "speed":
+            c.set_speed(get_float(msg, "v", lo=-big, hi=big), get_float(msg, "w", lo=-big, hi=big))
+        elif cmd == "straight":
+            c.straight(
+                get_float(msg, "distance", lo=-big, hi=big), get_float(msg, "speed", lo=0, hi=big)
+            )
+        elif cmd == "turn":
+            c.turn(get_float(msg, "angle", lo=-big, hi=big), get_float(msg, "speed", lo=0, hi=big))
+        elif cmd == "curve":
+            c.curve(
+                get_float(msg, "distance", lo=-big, hi=big),
+                get_float(msg, "angle", lo=-big, hi=big),
+                get_float(msg, "speed", lo=0, hi=big),
+            )
+        elif cmd == "stop":
+            c.stop()
+        elif cmd == "set_pose":
+            self.sim.set_odometry(rid, *get_pose(msg, "pose", bound=big))
+        return self._drive_state(rid)
+
+    def _drive_state(self, rid: int) -> dict[str, Any]:
+        c = self.sim.record(rid).controller
+        return {
+            "t": self.sim.t,
+            "done": c.done,
+            "remaining": c.remaining,
+            "stalled": c.stalled,
+            "pose": list(self.sim.odometry(rid)),
+            "v": c.v_cmd,
+            "w": c.w_cmd,
+        }
+
+    def _on_sensor(self, query: zenoh.Query) -> dict[str, Any] | tuple[bytes, bytes]:
+        key = str(query.key_expr)
+        rid = protocol.robot_id_from_key(key, "robot")
+        name = key.rsplit("/", 1)[-1]
+        if name not in protocol.SENSORS:
+            raise PayloadError(f"unknown sensor {name!r}; sensors are {list(protocol.SENSORS)}")
+        self._authorise(rid, self._payload(query))
+        t = self.sim.t
+        if name == "camera":
+            frame = self.sim.camera_frame(rid)
+            meta = {"t": t, "shape": list(frame.shape), "dtype": "uint8", "format": "rgb"}
+            return frame.tobytes(), dumps(meta)
+        if name == "psd":
+            front, left, right = self.sim.psd(rid)
+            return {"t": t, "front": front, "left": left, "right": right}
+        if name == "odometry":
+            x, y, th = self.sim.odometry(rid)
+            return {"t": t, "x": x, "y": y, "theta": th}
+        if name == "stall":
+            return {"t": t, "stalled": self.sim.record(rid).controller.stalled}
+        if name == "compass":
+            return {"t": t, "heading": self.sim.compass(rid)}
+        front, left, right = self.sim.psd(rid)
+        state = self._drive_state(rid)
+        state.update(
+            {
+                "psd": {"front": front, "left": left, "right": right},
+                "compass": self.sim.compass(rid),
+            }
+        )
+        return state
+
+    def _on_ack(self, sample: zenoh.Sample) -> None:
+        try:
+            rid = protocol.robot_id_from_key(str(sample.key_expr), "robot")
+            msg = loads(sample.payload.to_bytes())
+            rec = self.sim.record(rid)
+            if not hmac.compare_digest(get_str(msg, "secret", max_len=128), rec.secret):
+                raise AuthError(f"wrong secret in ack of robot {rid}")
+            seq = protocol.get_int(msg, "seq", lo=0, hi=2**62)
+            nxt = msg.get("next_t")
+            next_t = None if nxt is None else get_float(msg, "next_t", lo=0.0, hi=1e12)
+        except (PayloadError, AuthError, UnknownRobotError) as exc:
+            self.rejections.reject("ack", str(exc))
+            return
+        if rid in self.stragglers:
+            self.stragglers.discard(rid)
+            self.event("straggler_rejoined", rid, {"seq": seq})
+        if seq == self.seq and rid in self._expected:
+            self._acks[rid] = next_t
+            if self._expected <= self._acks.keys():
+                self._barrier.set()
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        try:
+            rid = protocol.robot_id_from_key(str(sample.key_expr), "alive")
+        except PayloadError as exc:
+            self.rejections.reject("liveliness", str(exc))
+            return
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.live_tokens.add(rid)
+            return
+        self.live_tokens.discard(rid)
+        rec = self.sim.robots.get(rid)
+        if rec is None or rec.status != ALIVE:
+            return
+        self.sim.make_inert(rid)
+        self._expected.discard(rid)
+        if self._expected <= self._acks.keys():
+            self._barrier.set()
+        self.event("robot_dead", rid, {"pose": self.sim.arena.robot_pose(rid).as_list()})
+        log.warning("robot %d: liveliness token gone, body inert", rid)
+        self._note_drop(rid)
+
+    def _note_drop(self, rid: int) -> None:
+        """Many tokens gone at once is a router or network event, not a mass death."""
+        now = time.monotonic()
+        self._recent_drops = [t for t in self._recent_drops if now - t < MASS_DROP_WINDOW_S] + [now]
+        alive_before = len(self._recent_drops) + sum(
+            r.status == ALIVE for r in self.sim.robots.values()
+        )
+        if len(self._recent_drops) >= 2 and len(self._recent_drops) * 2 >= alive_before:
+            if now >= self._hold_removal_until:
+                self.event("connectivity_loss", detail={"tokens_lost": len(self._recent_drops)})
+                log.warning(
+                    "%d liveliness tokens lost at once: treating it as a network event",
+                    len(self._recent_drops),
+                )
+            self._hold_removal_until = now + MASS_DROP_HOLD_S
+        if self.config.remove_dead:
+            self._schedule_removal(rid)
+
+    def _schedule_removal(self, rid: int) -> None:
+        loop = asyncio.get_running_loop()
+        delay = max(self.config.remove_grace_s, self._hold_removal_until - time.monotonic())
+
+        def remove() -> None:
+            self._removals.pop(rid, None)
+            rec = self.sim.robots.get(rid)
+            if rec is None or rec.status == ALIVE:
+                return
+            if time.monotonic() < self._hold_removal_until:
+                self._schedule_removal(rid)
+                return
+            self.sim.remove(rid)
+            self.event("robot_removed", rid)
+
+        old = self._removals.pop(rid, None)
+        if old:
+            old.cancel()
+        self._removals[rid] = loop.call_later(delay, remove)
+
+    # admin -----------------------------------------------------------------------------------
+    def _on_admin(self, query: zenoh.Query) -> dict[str, Any]:
+        op = str(query.key_expr).rsplit("/", 1)[-1]
+        if op not in protocol.ADMIN_OPS:
+            raise PayloadError(
+                f"unknown admin operation {op!r}; operations are {list(protocol.ADMIN_OPS)}"
+            )
+        msg = self._payload(query, protocol.MAX_ADMIN_BYTES)
+        if op == "status":
+            return self.status()
+        token = get_str(msg, "token", max_len=256, default="")
+        if not hmac.compare_digest(token, self.config.admin_token):
+            raise AuthError("admin operations need the world's admin token")
+        sim = self.sim
+        if op == "reset":
+            seed = protocol.get_int(msg, "seed", lo=0, hi=2**32 - 1)
+            count = protocol.get_int(msg, "cubes", lo=0, hi=2000, default=len(sim.arena.cubes))
+            fresh = scenario.generate(
+                sim.scenario.width, sim.scenario.height, count, seed, sim.scenario.cube_size
+            )
+            sim.reset_cubes(fresh.cubes)
+        elif op == "add_cubes":
+            poses = msg.get("poses")
+            if not isinstance(poses, list) or len(poses) > 1000:
+                raise PayloadError("add_cubes needs 'poses': a list of at most 1000 [x, y, theta]")
+            for i in range(len(poses)):
+                x, y, th = get_pose({"p": poses[i]}, "p", bound=100.0)
+                if not (0 < x < sim.scenario.width and 0 < y < sim.scenario.height):
+                    raise PayloadError(f"cube pose {poses[i]} is outside the arena")
+                sim.arena.add_cube(Pose(x, y, th))
+        elif op == "remove_cubes":
+            indices = msg.get("indices")
+            if not isinstance(indices, list) or not all(
+                isinstance(i, int) and not isinstance(i, bool) and 0 <= i < len(sim.arena.cubes)
+                for i in indices
+            ):
+                raise PayloadError(f"remove_cubes needs 'indices' in 0..{len(sim.arena.cubes) - 1}")
+            for i in sorted(set(indices), reverse=True):
+                sim.arena.remove_cube(i)
+        elif op == "checkpoint":
+            path = get_str(msg, "path", max_len=4096, default=self.config.checkpoint_path or "")
+            if not path:
+                raise PayloadError("no checkpoint path given and none configured")
+            return {"ok": True, "path": str(checkpoint.save(sim, path)), "t": sim.t}
+        elif op == "pause":
+            self._unpaused.clear()
+            self._barrier.set()
+        elif op == "resume":
+            self._unpaused.set()
+        elif op == "speed":
+            self.speed = get_float(msg, "speed", lo=0.01, hi=1000.0)
+            self._rebase = True
+        elif op == "snapshot":
+            path = get_str(msg, "path", max_len=4096)
+            return {
+                "ok": True,
+                "path": str(snapshot.write_png(sim.truth(), Path(path))),
+                "t": sim.t,
+            }
+        self.event(f"admin_{op}")
+        return {"ok": True, **self.status()}
+
+    def status(self) -> dict[str, Any]:
+        return {
+            "t": self.sim.t,
+            "seq": self.seq,
+            "mode": self.config.mode,
+            "speed": self.speed,
+            "paused": not self._unpaused.is_set(),
+            "cubes": len(self.sim.arena.cubes),
+            "robots": [
+                {"id": rid, "status": r.status, "token": rid in self.live_tokens}
+                for rid, r in sorted(self.sim.robots.items())
+            ],
+            "rejected_total": self.rejections.total,
+        }
+
+
+def secret_for_takeover() -> str:
+    import secrets
+
+    return secrets.token_hex(16)

@@ -1,0 +1,262 @@
+"""The simulation core, free of any networking: bodies, drive controllers, sensors, time.
+
+`swarm-world` wraps one `Simulation` in Zenoh (world/server.py); tests and the
+calibration routine drive it directly.
+"""
+
+from __future__ import annotations
+
+import math
+import secrets
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from world import camera, psd
+from world.drive import VWController
+from world.errors import UnknownRobotError
+from world.metrics import ClusterStats, clusters, link_distance_for
+from world.model import (
+    CUBE_RGB,
+    WALL_RGB,
+    NoiseModel,
+    Pose,
+    RobotModel,
+    Scenario,
+    hue_rgb,
+    robot_hue,
+)
+from world.physics import WALL_RADIUS, Arena
+from world.scenario import free_pose
+
+DT = 0.01
+"""Fixed physics step (s); lockstep time advances in whole steps."""
+ALIVE, INERT = "alive", "inert"
+
+
+@dataclass
+class RobotRecord:
+    """What the world knows of one robot process and its body."""
+
+    robot_id: int
+    secret: str
+    hue: float
+    controller: VWController
+    rng: np.random.Generator
+    status: str = ALIVE
+    deaths: int = 0
+
+
+@dataclass
+class Simulation:
+    """Arena plus per-robot drive state, advanced in fixed steps of `dt`."""
+
+    scenario: Scenario
+    model: RobotModel = field(default_factory=RobotModel)
+    dt: float = DT
+    t: float = 0.0
+    link_factor: float = 1.5
+
+    def __post_init__(self) -> None:
+        self.arena = Arena(self.scenario)
+        self.robots: dict[int, RobotRecord] = {}
+        self.rng = np.random.default_rng(np.random.SeedSequence([self.scenario.seed, 0xB0D1]))
+
+    @property
+    def noise(self) -> NoiseModel:
+        return self.scenario.noise
+
+    # lifecycle -----------------------------------------------------------------------------
+    def spawn(
+        self, robot_id: int, pose: Pose | None = None, secret: str | None = None
+    ) -> RobotRecord:
+        """Create (or, with the right secret, reclaim) the body of `robot_id`."""
+        existing = self.robots.get(robot_id)
+        if existing is not None:
+            existing.status = ALIVE
+            self.arena.revive(robot_id)
+            return existing
+        if pose is None:
+            pose = self.scenario.robot_starts.get(robot_id)
+        if pose is None:
+            pose = free_pose(
+                self.scenario.width, self.scenario.height, self._occupied(), self.model, self.rng
+            )
+        self.arena.add_robot(robot_id, pose, self.model)
+        rng = np.random.default_rng(np.random.SeedSequence([self.scenario.seed, robot_id]))
+        record = RobotRecord(
+            robot_id,
+            secret or secrets.token_hex(16),
+            robot_hue(robot_id),
+            VWController(self.model, self.noise, rng),
+            rng,
+        )
+        self.robots[robot_id] = record
+        return record
+
+    def make_inert(self, robot_id: int) -> None:
+        record = self.record(robot_id)
+        if record.status == ALIVE:
+            record.status = INERT
+            record.deaths += 1
+            record.controller.stop()
+            record.controller.v_cmd = record.controller.w_cmd = 0.0
+            self.arena.make_inert(robot_id)
+
+    def remove(self, robot_id: int) -> None:
+        self.record(robot_id)
+        self.arena.remove_robot(robot_id)
+        del self.robots[robot_id]
+
+    def record(self, robot_id: int) -> RobotRecord:
+        try:
+            return self.robots[robot_id]
+        except KeyError:
+            raise UnknownRobotError(f"no robot body with id {robot_id}") from None
+
+    def _occupied(self) -> list[tuple[float, float, float]]:
+        cube_r = self.scenario.cube_size * math.sqrt(2) / 2
+        out = [(p.x, p.y, cube_r) for p in self.arena.cube_poses()]
+        out += [
+            (p.x, p.y, self.model.radius_m) for p in (self.arena.robot_pose(i) for i in self.robots)
+        ]
+        return out
+
+    # time ----------------------------------------------------------------------------------
+    def step(self) -> None:
+        """One physics step: controllers command, pymunk integrates, encoders measure."""
+        dt = self.dt
+        for rid, rec in self.robots.items():
+            body = self.arena.robots[rid]
+            if rec.status == ALIVE:
+                body.drive(*rec.controller.command(dt))
+            else:
+                body.drive(0.0, 0.0)
+            body.control.position = body.body.position
+        self.arena.step(dt)
+        for rid, rec in self.robots.items():
+            if rec.status == ALIVE:
+                body = self.arena.robots[rid]
+                rec.controller.measure(body.forward_speed, body.body.angular_velocity, dt)
+        self.t = round(self.t + dt, 9)
+
+    def advance_to(self, target: float) -> int:
+        """Step until t >= target; returns the number of steps taken."""
+        steps = 0
+        while self.t < target - 1e-9:
+            self.step()
+            steps += 1
+        return steps
+
+    # sensors -------------------------------------------------------------------------------
+    def psd(self, robot_id: int) -> list[float]:
+        rec = self.record(robot_id)
+        p = self.arena.robot_pose(robot_id)
+        true = psd.true_distances(
+            self.arena.space, p.x, p.y, p.theta, self.model.radius_m, self.model.psd
+        )
+        return [psd.reading(d, self.model.psd, self.noise, rec.rng) for d in true]
+
+    def camera_frame(self, robot_id: int) -> np.ndarray:
+        rec = self.record(robot_id)
+        p = self.arena.robot_pose(robot_id)
+        return camera.render(
+            self.model.camera,
+            p.x,
+            p.y,
+            p.theta,
+            self.scene(exclude=robot_id),
+            self.noise.camera_sigma,
+            rec.rng,
+        )
+
+    def odometry(self, robot_id: int) -> tuple[float, float, float]:
+        o = self.record(robot_id).controller.odometry
+        return o.x, o.y, o.theta
+
+    def set_odometry(self, robot_id: int, x: float, y: float, theta: float) -> None:
+        """Re-base the robot's own frame (thesis 6.1.1: a new cluster point is a new origin)."""
+        o = self.record(robot_id).controller.odometry
+        o.x, o.y, o.theta = x, y, math.atan2(math.sin(theta), math.cos(theta))
+
+    def compass(self, robot_id: int) -> float:
+        return self.record(robot_id).controller.compass(self.arena.robot_pose(robot_id).theta)
+
+    def scene(self, exclude: int | None = None) -> camera.Scene:
+        """What cameras see: cubes, walls (border and inner) and every other robot body."""
+        s = self.scenario
+        size, wh = s.cube_size, s.wall_height
+        boxes = [(p.x, p.y, p.theta, size / 2, size / 2, size) for p in self.arena.cube_poses()]
+        rgb = [CUBE_RGB] * len(boxes)
+        t = WALL_RADIUS
+        border = [
+            (s.width / 2, -t / 2, 0.0, s.width / 2 + t, t / 2, wh),
+            (s.width / 2, s.height + t / 2, 0.0, s.width / 2 + t, t / 2, wh),
+            (-t / 2, s.height / 2, 0.0, t / 2, s.height / 2 + t, wh),
+            (s.width + t / 2, s.height / 2, 0.0, t / 2, s.height / 2 + t, wh),
+        ]
+        inner = [
+            (
+                (w.x1 + w.x2) / 2,
+                (w.y1 + w.y2) / 2,
+                math.atan2(w.y2 - w.y1, w.x2 - w.x1),
+                math.hypot(w.x2 - w.x1, w.y2 - w.y1) / 2 + w.thickness / 2,
+                w.thickness / 2,
+                wh,
+            )
+            for w in s.walls
+        ]
+        boxes += border + inner
+        rgb += [WALL_RGB] * (len(border) + len(inner))
+        cyl, cyl_rgb = [], []
+        for rid, rec in self.robots.items():
+            if rid == exclude:
+                continue
+            p = self.arena.robot_pose(rid)
+            cyl.append((p.x, p.y, self.model.radius_m, 0.08))
+            cyl_rgb.append(hue_rgb(rec.hue) if rec.status == ALIVE else hue_rgb(rec.hue, 0.2, 0.4))
+        return camera.Scene(
+            np.array(boxes, float).reshape(-1, 6),
+            np.array(rgb, np.uint8).reshape(-1, 3),
+            np.array(cyl, float).reshape(-1, 4),
+            np.array(cyl_rgb, np.uint8).reshape(-1, 3),
+        )
+
+    # observers -----------------------------------------------------------------------------
+    def cluster_stats(self) -> ClusterStats:
+        xy = np.array([[p.x, p.y] for p in self.arena.cube_poses()], float).reshape(-1, 2)
+        return clusters(xy, link_distance_for(self.scenario.cube_size, self.link_factor))
+
+    def truth(self) -> dict[str, Any]:
+        """Ground truth for observers (schema `observe/truth` in docs/protocol.md)."""
+        s = self.scenario
+        robots = []
+        for rid, rec in sorted(self.robots.items()):
+            p = self.arena.robot_pose(rid)
+            o = rec.controller.odometry
+            robots.append(
+                {
+                    "id": rid,
+                    "pose": [p.x, p.y, p.theta],
+                    "status": rec.status,
+                    "odometry": [o.x, o.y, o.theta],
+                    "hue": rec.hue,
+                    "radius": self.model.radius_m,
+                    "stalled": rec.controller.stalled,
+                }
+            )
+        return {
+            "t": self.t,
+            "arena": {"width": s.width, "height": s.height, "walls": [w.__dict__ for w in s.walls]},
+            "cube_size": s.cube_size,
+            "cubes": [p.as_list() for p in self.arena.cube_poses()],
+            "robots": robots,
+        }
+
+    def reset_cubes(self, cubes: tuple[Pose, ...]) -> None:
+        while self.arena.cubes:
+            self.arena.remove_cube(0)
+        for pose in cubes:
+            self.arena.add_cube(pose)
+        self.scenario = replace(self.scenario, cubes=cubes)
