@@ -61,12 +61,13 @@ class Keys:
     def links(self) -> str:
         return f"{self.root}/radio/links"
 
-    def radio(self, robot_id: int | str) -> str:
-        return f"{self.root}/radio/to/{robot_id}"
+    def radio(self, to: int | str, sender: int | str) -> str:
+        """Robot to robot; `to` is an id or "all".  The sender is in the key, so an access
+        control rule can bind each robot's credentials to its own `from/<id>` keys."""
+        return f"{self.root}/radio/to/{to}/from/{sender}"
 
-    @property
-    def radio_all(self) -> str:
-        return f"{self.root}/radio/to/all"
+    def radio_inbox(self, to: int | str) -> str:
+        return f"{self.root}/radio/to/{to}/from/*"
 
     # per robot
     def alive(self, robot_id: int | str) -> str:
@@ -92,6 +93,10 @@ class Keys:
 
     def key(self, robot_id: int | str) -> str:
         return f"{self.robot(robot_id)}/key"
+
+    def ctl(self, robot_id: int | str) -> str:
+        """Operator control of a robot process (graceful shutdown), with the admin token."""
+        return f"{self.robot(robot_id)}/ctl"
 
     @property
     def key_all(self) -> str:

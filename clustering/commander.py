@@ -1,0 +1,63 @@
+"""Commander (thesis 5.2, 5.3): runs one behaviour at a time, chosen by the last result code.
+
+The Commander never interrupts a behaviour.  If the world goes away, the running
+behaviour fails with WorldUnavailable; the Commander then waits until the robot has a
+body again and starts over from its first behaviour.  Cancelling the Commander (the
+Starter stopping the clustering) stops the motors on the way out.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import Callable, Mapping
+
+from clustering.behavior import Behavior, Result, Status
+from robotics.errors import RoboticsError, WorldUnavailable
+from robotics.runtime import Devices, until_world
+
+log = logging.getLogger("swarm.robot")
+Transition = Callable[[str, Result], str]
+
+
+class Commander:
+    def __init__(
+        self,
+        devices: Devices,
+        status: Status,
+        behaviors: Mapping[str, Behavior],
+        first: str,
+        transition: Transition,
+    ) -> None:
+        if first not in behaviors:
+            raise ValueError(f"first behaviour {first!r} is not one of {list(behaviors)}")
+        self.devices, self.status, self.behaviors = devices, status, behaviors
+        self.first, self.transition = first, transition
+        self.history: list[tuple[str, Result]] = []
+
+    async def run(self) -> None:
+        current = self.first
+        try:
+            while True:
+                self.status.behavior = self.behaviors[current].name
+                try:
+                    result = await self.behaviors[current].run()
+                except WorldUnavailable as exc:
+                    log.info("robot %d: %s; behaviours paused", self.devices.robot_id, exc)
+                    self.status.note = "world unavailable"
+                    await until_world(self.devices)
+                    self.status.note = ""
+                    current = self.first
+                    continue
+                self.history = [*self.history[-49:], (current, result)]
+                nxt = self.transition(current, result)
+                if nxt not in self.behaviors:
+                    raise ValueError(
+                        f"transition from {current!r} on {result} names unknown {nxt!r}"
+                    )
+                current = nxt
+        finally:
+            with contextlib.suppress(RoboticsError, TimeoutError):
+                async with asyncio.timeout(2.0):
+                    await self.devices.drive.stop()

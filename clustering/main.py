@@ -1,0 +1,221 @@
+"""`swarm-robot`: one EyeBot as one process (thesis 5.3, CubeClustering's `main`).
+
+The composition root: it parses the flags, builds every device once (robotics.runtime)
+and runs the thesis threads as asyncio tasks in one TaskGroup: UI, the Starter that
+owns the clustering tasks (SIR, Commander, Broadcaster), plus the runtime's own
+registration and lockstep tasks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import math
+import os
+import sys
+from collections.abc import Awaitable, Callable
+
+import zenoh
+
+from clustering.behavior import Status
+from clustering.starter import Starter
+from clustering.strategies import STRATEGIES
+from clustering.ui import UI
+from robotics.errors import IdInUse, RegistrationError, ZenohUnreachable
+from robotics.radio import RadioConfig
+from robotics.runtime import CONNECT_TIMEOUT_S, Devices, RobotOptions, run_robot
+from world import net
+from world.errors import PayloadError
+from world.protocol import MAX_ROBOT_ID, get_str, loads
+
+log = logging.getLogger("swarm.robot")
+ADMIN_TOKEN_ENV = "SWARM_ADMIN_TOKEN"
+EXIT_USAGE, EXIT_ZENOH, EXIT_REFUSED = 2, 3, 4
+
+
+def robot_id(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"robot id must be an integer, not {text!r}") from None
+    if not 0 <= value <= MAX_ROBOT_ID:
+        raise argparse.ArgumentTypeError(f"robot id must be in 0..{MAX_ROBOT_ID}")
+    return value
+
+
+def pose(text: str) -> tuple[float, float, float]:
+    try:
+        x, y, th = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"pose must be X,Y,THETA_DEG, not {text!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, th)):
+        raise argparse.ArgumentTypeError("pose values must be finite")
+    return x, y, math.radians(th)
+
+
+def fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError("must be between 0 and 1")
+    return value
+
+
+def non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (value >= 0 and math.isfinite(value)) and value != math.inf:
+        raise argparse.ArgumentTypeError("must be a non-negative number")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="swarm-robot",
+        description="One EyeBot robot process: devices over Zenoh, "
+        "UI, SIR, Commander and behaviours as asyncio tasks.",
+    )
+    p.add_argument(
+        "--id",
+        type=robot_id,
+        required=True,
+        help=f"robot id, unique on the network (0..{MAX_ROBOT_ID})",
+    )
+    p.add_argument(
+        "--strategy",
+        choices=sorted(STRATEGIES),
+        default="wander",
+        help="what the robot runs when started (default: wander, the test controller)",
+    )
+    p.add_argument("--world", default="default", help="world name (keys under swarm/<world>/)")
+    p.add_argument(
+        "--pose",
+        type=pose,
+        metavar="X,Y,THETA_DEG",
+        help="ask the world for this start pose (default: a free random pose)",
+    )
+    p.add_argument(
+        "--autostart",
+        action="store_true",
+        help="start clustering at once instead of waiting for KEY1",
+    )
+    r = p.add_argument_group("radio channel model")
+    r.add_argument(
+        "--radio-loss", type=fraction, default=0.0, help="message loss probability (0..1)"
+    )
+    r.add_argument(
+        "--radio-latency", type=non_negative, default=0.0, help="latency in simulated seconds"
+    )
+    r.add_argument(
+        "--radio-range",
+        type=non_negative,
+        default=math.inf,
+        help="range in metres (default unlimited)",
+    )
+    r.add_argument(
+        "--seed", type=int, default=0, help="seed of this robot's random choices and radio loss"
+    )
+    p.add_argument(
+        "--ctl-token",
+        default=None,
+        help=f"token that swarm-ctl must present to shut this robot down (default: ${ADMIN_TOKEN_ENV})",
+    )
+    p.add_argument(
+        "--connect-timeout",
+        type=non_negative,
+        default=CONNECT_TIMEOUT_S,
+        help=f"seconds to keep trying to reach Zenoh at start (default {CONNECT_TIMEOUT_S:.0f})",
+    )
+    p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    net.add_arguments(p)
+    return p
+
+
+def program(
+    strategy: str, autostart: bool, ctl_token: str | None
+) -> Callable[[Devices], Awaitable[None]]:
+    """The robot's tasks, given its devices."""
+
+    async def run(devices: Devices) -> None:
+        status = Status(devices.robot_id, strategy)
+        starter = Starter(devices, status, lambda: STRATEGIES[strategy](devices, status))
+        ui = UI(devices, status, starter)
+        shutdown = asyncio.Event()
+        sub = devices.session.declare_subscriber(
+            devices.keys.ctl(devices.robot_id),
+            net.to_loop(asyncio.get_running_loop(), lambda s: _on_ctl(s, ctl_token, shutdown)),
+        )
+        if autostart:
+            starter.start()
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tasks = [
+                    tg.create_task(ui.run(), name="ui"),
+                    tg.create_task(starter.run(), name="starter"),
+                ]
+                await shutdown.wait()
+                log.info("robot %d: shutdown requested by swarm-ctl", devices.robot_id)
+                for task in tasks:
+                    task.cancel()
+        finally:
+            sub.undeclare()
+
+    return run
+
+
+def _on_ctl(sample: zenoh.Sample, token: str | None, shutdown: asyncio.Event) -> None:
+    try:
+        msg = loads(sample.payload.to_bytes(), 1024)
+        if get_str(msg, "op", choices=("shutdown",)) and token and get_str(msg, "token") == token:
+            shutdown.set()
+        else:
+            log.warning("ignored a control message without the right token")
+    except PayloadError as exc:
+        log.warning("ignored a malformed control message: %s", exc)
+
+
+def _first_leaf(exc: BaseException) -> BaseException:
+    """The first real error inside (possibly nested) task-group exception groups."""
+    while isinstance(exc, BaseExceptionGroup):
+        exc = exc.exceptions[0]
+    return exc
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=args.log_level, format=f"%(asctime)s robot {args.id} %(levelname)s %(message)s"
+    )
+    opts = RobotOptions(
+        robot_id=args.id,
+        world=args.world,
+        net=net.options_from_args(args),
+        start_pose=args.pose,
+        radio=RadioConfig(args.radio_loss, args.radio_latency, args.radio_range, args.seed),
+        connect_timeout_s=args.connect_timeout,
+    )
+    token = args.ctl_token or os.environ.get(ADMIN_TOKEN_ENV)
+    try:
+        asyncio.run(run_robot(opts, program(args.strategy, args.autostart, token)))
+    except Exception as exc:
+        leaf = _first_leaf(exc)
+        for kind, code in (
+            (IdInUse, EXIT_USAGE),
+            (ZenohUnreachable, EXIT_ZENOH),
+            (RegistrationError, EXIT_REFUSED),
+            (FileNotFoundError, EXIT_USAGE),
+        ):
+            if isinstance(leaf, kind):
+                print(f"swarm-robot: {leaf}", file=sys.stderr)
+                return code
+        raise
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

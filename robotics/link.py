@@ -1,0 +1,185 @@
+"""The robot's connection to the world: registration, authenticated requests, availability.
+
+Every device talks to the world through one `WorldLink`.  It counts requests in flight,
+which the Timer needs to tell, in lockstep, when the robot has finished its tick; and it
+tracks the world's liveliness token, so devices fail fast with `WorldUnavailable` while
+the world is gone and the robot re-registers (reclaiming its body) when it returns.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+
+from robotics.errors import IdInUse, RegistrationError, WorldUnavailable
+from world.net import query, to_loop
+from world.protocol import Keys, dumps
+
+log = logging.getLogger("swarm.robot")
+REQUEST_TIMEOUT_S = 3.0
+REGISTER_RETRY_S = 0.2
+
+
+@dataclass(frozen=True)
+class Reply:
+    """A decoded world reply: JSON body or raw bytes with a JSON attachment (camera)."""
+
+    data: dict[str, Any]
+    raw: bytes = b""
+
+
+class WorldLink:
+    """Authenticated request/response with the world for one robot id."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: Keys,
+        robot_id: int,
+        start_pose: tuple[float, float, float] | None = None,
+    ) -> None:
+        self.session, self.keys, self.robot_id = session, keys, robot_id
+        self.start_pose = start_pose
+        self.secret = ""
+        self.mode = "unknown"
+        self.world_up = asyncio.Event()
+        self.registered = asyncio.Event()
+        self.in_flight = 0
+        self.idle = asyncio.Event()
+        self.idle.set()
+        self._token: zenoh.LivelinessToken | None = None
+        self._world_sub: zenoh.Subscriber | None = None
+        self._reregister: asyncio.Event = asyncio.Event()
+
+    # lifecycle ---------------------------------------------------------------------------------
+    async def ensure_id_free(self) -> None:
+        replies = await self._liveliness_get(self.keys.alive(self.robot_id))
+        if replies:
+            raise IdInUse(
+                f"robot id {self.robot_id} is already live on this network "
+                f"(liveliness token {self.keys.alive(self.robot_id)})"
+            )
+
+    async def _liveliness_get(self, key: str) -> list[zenoh.Reply]:
+        loop = asyncio.get_running_loop()
+        replies: list[zenoh.Reply] = []
+        done = loop.create_future()
+
+        def finish() -> None:
+            if not done.done():
+                done.set_result(None)
+
+        def on_drop() -> None:
+            with contextlib.suppress(RuntimeError):
+                loop.call_soon_threadsafe(finish)
+
+        self.session.liveliness().get(
+            key, zenoh.handlers.Callback(to_loop(loop, replies.append), on_drop), timeout=1.0
+        )
+        await done
+        return [r for r in replies if r.ok is not None]
+
+    def declare(self) -> None:
+        """Announce this robot (liveliness token) and watch the world's token."""
+        loop = asyncio.get_running_loop()
+        self._token = self.session.liveliness().declare_token(self.keys.alive(self.robot_id))
+        self._world_sub = self.session.liveliness().declare_subscriber(
+            self.keys.world_alive, to_loop(loop, self._on_world_token), history=True
+        )
+
+    def _on_world_token(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            if not self.world_up.is_set():
+                log.info("robot %d: world is up", self.robot_id)
+            self.world_up.set()
+            self._reregister.set()
+        else:
+            log.warning("robot %d: world went away; pausing until it is back", self.robot_id)
+            self.world_up.clear()
+            self.registered.clear()
+
+    def close(self) -> None:
+        for entity in (self._world_sub, self._token):
+            if entity is not None:
+                with contextlib.suppress(zenoh.ZError):
+                    entity.undeclare()
+        self._world_sub = self._token = None
+
+    async def keep_registered(self) -> None:
+        """Task: (re-)register whenever the world (re)appears; runs for the robot's life."""
+        while True:
+            await self._reregister.wait()
+            self._reregister.clear()
+            await self.register()
+
+    async def register(self) -> None:
+        """Get (or reclaim, with our secret) a body; retries while the world has not seen our token."""
+        msg: dict[str, Any] = {"secret": self.secret} if self.secret else {}
+        if self.start_pose is not None and not self.secret:
+            msg["pose"] = list(self.start_pose)
+        while True:
+            await self.world_up.wait()
+            replies = await self._raw(self.keys.register(self.robot_id), dumps(msg))
+            if not replies:
+                continue
+            reply = replies[0]
+            if reply.ok is not None:
+                data = json.loads(reply.ok.payload.to_bytes())
+                self.secret, self.mode = data["secret"], data["mode"]
+                self.registered.set()
+                log.info("robot %d: registered with the world (%s clock)", self.robot_id, self.mode)
+                return
+            err = _error(reply)
+            if "live in another process" in err.get("message", ""):
+                raise IdInUse(err["message"])
+            if err.get("error") != "AuthError":
+                raise RegistrationError(err.get("message", "registration refused"))
+            await asyncio.sleep(REGISTER_RETRY_S)  # the world has not seen our token yet
+
+    # requests ----------------------------------------------------------------------------------
+    async def request(self, key: str, fields: dict[str, Any] | None = None) -> Reply:
+        """An authenticated query; raises WorldUnavailable if the world is gone or silent."""
+        if not self.world_up.is_set() or not self.registered.is_set():
+            raise WorldUnavailable("the world server is not available")
+        payload = dumps({"secret": self.secret, **(fields or {})})
+        replies = await self._raw(key, payload)
+        if not replies:
+            raise WorldUnavailable(f"no reply from the world on {key}")
+        reply = replies[0]
+        if reply.ok is None:
+            err = _error(reply)
+            if err.get("error") == "AuthError":
+                self.registered.clear()
+                self._reregister.set()
+                raise WorldUnavailable(f"world refused {key}: {err.get('message')}")
+            raise RegistrationError(f"world refused {key}: {err.get('message')}")
+        sample = reply.ok
+        if sample.attachment is not None:
+            return Reply(json.loads(sample.attachment.to_bytes()), sample.payload.to_bytes())
+        return Reply(json.loads(sample.payload.to_bytes()))
+
+    async def _raw(self, key: str, payload: bytes) -> list[zenoh.Reply]:
+        self.in_flight += 1
+        self.idle.clear()
+        try:
+            return await query(self.session, key, payload, timeout=REQUEST_TIMEOUT_S)
+        finally:
+            self.in_flight -= 1
+            if self.in_flight == 0:
+                self.idle.set()
+
+
+def _error(reply: zenoh.Reply) -> dict[str, Any]:
+    if reply.err is None:
+        return {"message": "empty error reply"}
+    try:
+        data = json.loads(reply.err.payload.to_bytes())
+    except ValueError:
+        return {"message": "unreadable error reply"}
+    return data if isinstance(data, dict) else {"message": str(data)}

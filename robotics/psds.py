@@ -1,0 +1,30 @@
+"""PSDs (thesis 5.3): the three infra-red distances, front, front-left and front-right."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from robotics.link import WorldLink
+
+
+@dataclass(frozen=True)
+class PsdReading:
+    front: float
+    left: float
+    right: float
+    t: float
+
+    @property
+    def nearest(self) -> float:
+        return min(self.front, self.left, self.right)
+
+
+class PSDs:
+    def __init__(self, link: WorldLink) -> None:
+        self.link = link
+        self.max_range = 0.8
+
+    async def read(self) -> PsdReading:
+        """Distances in metres; a free sensor reads its maximum range."""
+        d = (await self.link.request(self.link.keys.sensor(self.link.robot_id, "psd"))).data
+        return PsdReading(d["front"], d["left"], d["right"], d["t"])

@@ -1,0 +1,199 @@
+"""Building one robot's devices and running its tasks: the base of every robot `main`.
+
+`open_devices` is the composition root of thesis 5.3's robot package: it connects to
+Zenoh, checks that the id is free, announces the robot and builds each device exactly
+once (no singletons, DESIGN.md rule 4), all inside one `AsyncExitStack` so that every
+exit path stops the motors, withdraws the liveliness token and closes the session.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import os
+import signal
+import time
+from collections.abc import AsyncIterator, Awaitable, Callable
+from contextlib import AsyncExitStack, asynccontextmanager
+from dataclasses import dataclass, field
+
+import zenoh
+
+from robotics.camera import Camera
+from robotics.drive import Drive
+from robotics.errors import RoboticsError, WorldUnavailable, ZenohUnreachable
+from robotics.imagefilter import ImageFilter
+from robotics.keyboard import Keyboard
+from robotics.lcd import LCD
+from robotics.link import WorldLink
+from robotics.psds import PSDs
+from robotics.radio import Radio, RadioConfig
+from robotics.timer import Timer
+from world.net import NetOptions, open_session
+from world.protocol import Keys
+
+log = logging.getLogger("swarm.robot")
+CONNECT_TIMEOUT_S = 30.0
+"""How long a robot keeps trying to reach Zenoh at start before it exits with status 3."""
+PARENT_ENV = "SWARM_PARENT_PID"
+
+
+@dataclass(frozen=True)
+class RobotOptions:
+    robot_id: int
+    world: str = "default"
+    net: NetOptions = field(default_factory=NetOptions)
+    start_pose: tuple[float, float, float] | None = None
+    radio: RadioConfig = field(default_factory=RadioConfig)
+    connect_timeout_s: float = CONNECT_TIMEOUT_S
+
+
+@dataclass
+class Devices:
+    """Everything a robot program may touch; behaviours get the devices they need from here."""
+
+    robot_id: int
+    session: zenoh.Session
+    keys: Keys
+    link: WorldLink
+    timer: Timer
+    drive: Drive
+    camera: Camera
+    psds: PSDs
+    radio: Radio
+    lcd: LCD
+    keyboard: Keyboard
+    image_filter: ImageFilter
+
+
+async def connect(opts: NetOptions, timeout: float) -> zenoh.Session:
+    """Open a session and wait until some peer or router is reached, retrying with a message."""
+    deadline = time.monotonic() + timeout
+    where = ", ".join(opts.connect) or "the Zenoh network"
+    last_note = 0.0
+    while True:
+        session: zenoh.Session | None = None
+        try:
+            session = await asyncio.to_thread(open_session, opts)
+            while time.monotonic() < deadline:
+                info = session.info
+                if not opts.connect or list(info.peers_zid()) or list(info.routers_zid()):
+                    return session
+                if time.monotonic() - last_note > 5.0:
+                    log.warning("waiting for Zenoh at %s ...", where)
+                    last_note = time.monotonic()
+                await asyncio.sleep(0.1)
+        except zenoh.ZError as exc:
+            if time.monotonic() - last_note > 5.0:
+                log.warning("cannot reach Zenoh at %s (%s); retrying", where, exc)
+                last_note = time.monotonic()
+        if session is not None:
+            session.close()
+        if time.monotonic() >= deadline:
+            raise ZenohUnreachable(
+                f"no Zenoh peer or router reachable at {where} after {timeout:.0f} s"
+            )
+        await asyncio.sleep(0.5)
+
+
+@asynccontextmanager
+async def open_devices(opts: RobotOptions) -> AsyncIterator[Devices]:
+    async with AsyncExitStack() as stack:
+        session = await connect(opts.net, opts.connect_timeout_s)
+        stack.callback(session.close)
+        keys = Keys(opts.world)
+        link = WorldLink(session, keys, opts.robot_id, opts.start_pose)
+        await link.ensure_id_free()
+        link.declare()
+        stack.callback(link.close)
+        timer = Timer(session, link)
+        timer.declare()
+        stack.callback(timer.close)
+        radio = Radio(session, keys, opts.robot_id, timer, opts.radio)
+        radio.declare()
+        stack.callback(radio.close)
+        keyboard = Keyboard(session, keys, opts.robot_id)
+        keyboard.declare()
+        stack.callback(keyboard.close)
+        drive = Drive(link, timer)
+        stack.push_async_callback(_stop_motors, drive)
+        yield Devices(
+            opts.robot_id,
+            session,
+            keys,
+            link,
+            timer,
+            drive,
+            Camera(link),
+            PSDs(link),
+            radio,
+            LCD(session, keys, opts.robot_id, timer),
+            keyboard,
+            ImageFilter(),
+        )
+
+
+async def _stop_motors(drive: Drive) -> None:
+    """Last act of every robot: leave the motors stopped (best effort, the world may be gone)."""
+    with contextlib.suppress(RoboticsError, asyncio.TimeoutError):
+        async with asyncio.timeout(2.0):
+            await drive.stop()
+
+
+async def run_robot(opts: RobotOptions, program: Callable[[Devices], Awaitable[None]]) -> None:
+    """Run `program` with the runtime's own tasks until it ends or SIGINT/SIGTERM arrives."""
+    loop = asyncio.get_running_loop()
+    main = asyncio.current_task()
+    assert main is not None
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, main.cancel)
+    try:
+        async with open_devices(opts) as devices:
+            try:
+                async with asyncio.TaskGroup() as tg:
+                    tg.create_task(devices.link.keep_registered(), name="registration")
+                    tg.create_task(devices.timer.run_lockstep(), name="lockstep")
+                    if os.environ.get(PARENT_ENV):
+                        tg.create_task(_watch_parent(int(os.environ[PARENT_ENV])), name="parent")
+                    tg.create_task(_run_then_stop(program, devices), name="program")
+            except* _ProgramFinished:
+                pass
+    except asyncio.CancelledError:
+        log.info("robot %d: stopping on signal", opts.robot_id)
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+
+
+class _ProgramFinished(Exception):
+    """Ends the task group when the robot program returns by itself."""
+
+
+async def _run_then_stop(program: Callable[[Devices], Awaitable[None]], devices: Devices) -> None:
+    await program(devices)
+    raise _ProgramFinished
+
+
+async def _watch_parent(parent: int) -> None:
+    """Launched robots end with their launcher, even if it was killed with -9."""
+    while os.getppid() == parent:
+        await asyncio.sleep(0.5)
+    log.warning("launcher %d is gone; stopping", parent)
+    raise _ProgramFinished
+
+
+async def until_world(devices: Devices) -> None:
+    """Wait until the world is up and this robot has a body."""
+    await devices.link.world_up.wait()
+    await devices.link.registered.wait()
+
+
+__all__ = [
+    "Devices",
+    "RobotOptions",
+    "WorldUnavailable",
+    "open_devices",
+    "run_robot",
+    "until_world",
+]

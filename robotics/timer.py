@@ -1,0 +1,188 @@
+"""Timer (thesis 5.3): simulated time, and this robot's part in the lockstep protocol.
+
+All robot code waits through `Timer.sleep`, in simulated seconds, so one program runs
+unchanged in both clock modes (docs/protocol.md, "Clock"):
+
+- realtime: the world's clock message gives (t, speed); between messages `now()` runs
+  on at `speed` x wall time, and a sleep is a wall-clock wait for the remaining share.
+- lockstep: time moves only with the world's ticks.  After a tick wakes the sleepers
+  that are due, the Timer waits until the robot is *quiescent*: no world request in
+  flight and no ready callback on the event loop, i.e. every task is blocked on
+  simulated time or on input (radio, keys).  Then it acks the tick with the earliest
+  time it next needs (its first sleeper or radio delivery), so the world may skip
+  straight to it, as a federate's time-advance request works in HLA (IEEE 1516).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import heapq
+import itertools
+import json
+import logging
+import math
+import time
+from typing import Any
+
+import zenoh
+
+from robotics.link import WorldLink
+from world.errors import PayloadError
+from world.guard import Rejections
+from world.net import to_loop
+from world.protocol import dumps, get_float, get_int, get_str, loads
+
+log = logging.getLogger("swarm.robot")
+MAX_SETTLE_PASSES = 100_000
+
+
+def _ready_callbacks(loop: asyncio.AbstractEventLoop) -> int:
+    """Callbacks scheduled to run now: CPython's event loops keep them in `_ready`."""
+    return len(getattr(loop, "_ready", ()))
+
+
+class Timer:
+    """Simulated clock of one robot, fed by the world's `clock` messages."""
+
+    def __init__(self, session: zenoh.Session, link: WorldLink) -> None:
+        self.session, self.link = session, link
+        self.t = 0.0
+        self.seq = 0
+        self.mode = "unknown"
+        self.speed = 1.0
+        self.dt = 0.01
+        self.paused = False
+        self.started = asyncio.Event()
+        self._wall_at_tick = time.monotonic()
+        self._sleepers: list[tuple[float, int, asyncio.Future[None]]] = []
+        self._holds: list[float] = []
+        self._order = itertools.count()
+        self._tick = asyncio.Event()
+        self._acked_seq = -1
+        self._rejections = Rejections(log)
+        self._sub: zenoh.Subscriber | None = None
+
+    def declare(self) -> None:
+        loop = asyncio.get_running_loop()
+        self._sub = self.session.declare_subscriber(
+            self.link.keys.clock, to_loop(loop, self._on_clock)
+        )
+
+    def close(self) -> None:
+        if self._sub is not None:
+            self._sub.undeclare()
+            self._sub = None
+
+    # reading -----------------------------------------------------------------------------------
+    def now(self) -> float:
+        """Current simulated time in seconds."""
+        if self.mode == "realtime" and not self.paused:
+            return self.t + (time.monotonic() - self._wall_at_tick) * self.speed
+        return self.t
+
+    # waiting -----------------------------------------------------------------------------------
+    async def sleep(self, seconds: float) -> None:
+        """Wait `seconds` of simulated time (a non-positive wait still yields one tick)."""
+        await self.sleep_until(self.now() + max(0.0, seconds))
+
+    async def sleep_until(self, deadline: float) -> None:
+        if not math.isfinite(deadline):
+            raise ValueError(f"cannot sleep until {deadline}")
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[None] = loop.create_future()
+        heapq.heappush(self._sleepers, (deadline, next(self._order), fut))
+        handle = None
+        if self.mode == "realtime":
+            handle = loop.call_later(max(0.0, (deadline - self.now()) / self.speed), self._wake_due)
+        try:
+            await fut
+        finally:
+            if handle is not None:
+                handle.cancel()
+
+    async def wait_for(self, aw: Any, timeout: float) -> Any:
+        """Await `aw` for at most `timeout` simulated seconds; TimeoutError after that."""
+        task = asyncio.ensure_future(aw)
+        sleeper = asyncio.ensure_future(self.sleep(timeout))
+        try:
+            await asyncio.wait({task, sleeper}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            sleeper.cancel()
+        if task.done():
+            return task.result()
+        task.cancel()
+        raise TimeoutError(f"nothing within {timeout} simulated seconds")
+
+    def hold(self, until: float) -> None:
+        """Keep the world from skipping past `until` (an outgoing radio delivery)."""
+        heapq.heappush(self._holds, until)
+
+    def next_needed(self) -> float | None:
+        """The earliest simulated time at which this robot has work due."""
+        while self._sleepers and self._sleepers[0][2].done():
+            heapq.heappop(self._sleepers)
+        while self._holds and self._holds[0] <= self.t:
+            heapq.heappop(self._holds)
+        candidates = [s[0] for s in self._sleepers[:1]] + self._holds[:1]
+        return min(candidates) if candidates else None
+
+    def _wake_due(self) -> None:
+        now = self.now()
+        while self._sleepers and self._sleepers[0][0] <= now + 1e-9:
+            fut = heapq.heappop(self._sleepers)[2]
+            if not fut.done():
+                fut.set_result(None)
+
+    # the world's clock ----------------------------------------------------------------------------
+    def _on_clock(self, sample: zenoh.Sample) -> None:
+        try:
+            msg = loads(sample.payload.to_bytes())
+            t = get_float(msg, "t", lo=0.0, hi=1e12)
+            seq = get_int(msg, "seq", lo=0, hi=2**62)
+            mode = get_str(msg, "mode", choices=("lockstep", "realtime"))
+            speed = get_float(msg, "speed", lo=1e-3, hi=1e4)
+            dt = get_float(msg, "dt", lo=1e-4, hi=1.0, default=0.01)
+            paused = bool(msg.get("paused", False))
+        except (PayloadError, json.JSONDecodeError) as exc:
+            self._rejections.reject("clock", str(exc))
+            return
+        if t < self.t - 1e-9 and mode == self.mode:
+            log.info(
+                "robot %d: the world's clock went back to %.2f s (restarted world)",
+                self.link.robot_id,
+                t,
+            )
+        self.t, self.seq, self.mode, self.speed, self.paused = t, seq, mode, speed, paused
+        self.dt = dt
+        self._wall_at_tick = time.monotonic()
+        self.started.set()
+        self._wake_due()
+        if mode == "lockstep":
+            self._tick.set()
+
+    async def run_lockstep(self) -> None:
+        """Task: ack every lockstep tick once the robot is quiescent (see module docstring)."""
+        loop = asyncio.get_running_loop()
+        while True:
+            await self._tick.wait()
+            self._tick.clear()
+            if self.mode != "lockstep" or not self.link.registered.is_set():
+                continue
+            await self._settle(loop)
+            if self.seq == self._acked_seq or not self.link.registered.is_set():
+                continue
+            self._acked_seq = self.seq
+            self.session.put(
+                self.link.keys.ack(self.link.robot_id),
+                dumps({"secret": self.link.secret, "seq": self.seq, "next_t": self.next_needed()}),
+            )
+
+    async def _settle(self, loop: asyncio.AbstractEventLoop) -> None:
+        for _ in range(MAX_SETTLE_PASSES):
+            await asyncio.sleep(0)
+            if self.link.in_flight:
+                await self.link.idle.wait()
+                continue
+            if _ready_callbacks(loop) == 0:
+                return
+        log.warning("robot %d: tasks never settled within a tick", self.link.robot_id)
