@@ -13,6 +13,8 @@ LINES = 7
 COLUMNS = 32
 MIN_INTERVAL_S = 0.1
 """Publish at most ten times a wall second, however fast simulated time runs."""
+REPEAT_S = 1.0
+"""Unchanged text is published again each wall second, for observers that join late."""
 
 
 class LCD:
@@ -35,7 +37,8 @@ class LCD:
 
     def flush(self, force: bool = False) -> None:
         now = time.monotonic()
-        if self.lines == self._published or (not force and now - self._last < MIN_INTERVAL_S):
+        stale = now - self._last >= REPEAT_S
+        if not force and (now - self._last < MIN_INTERVAL_S or (self.lines == self._published and not stale)):
             return
         self._published, self._last = list(self.lines), now
         self.session.put(

@@ -1,0 +1,193 @@
+"""Starting a world and N robots as child processes, and tearing them all down.
+
+Children are started with `asyncio.create_subprocess_exec` (fork and exec at once: no
+child ever runs Python code inherited from a process holding a Zenoh session).  Their
+output is streamed with a name prefix.  On exit, Ctrl-C or SIGTERM every child gets
+SIGTERM, then SIGKILL after a grace period; and each child watches its launcher
+(SWARM_PARENT_PID), so none is orphaned even if the launcher is killed with -9.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import logging
+import os
+import secrets
+import signal
+import socket
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from robotics.runtime import PARENT_ENV
+
+log = logging.getLogger("swarm.launch")
+GRACE_S = 5.0
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class Child:
+    name: str
+    process: asyncio.subprocess.Process
+    pump: asyncio.Task[None]
+
+
+@dataclass
+class Launcher:
+    """One local swarm: a world on `port` and robots connected to it."""
+
+    port: int = field(default_factory=free_port)
+    world_name: str = "default"
+    admin_token: str = field(default_factory=lambda: secrets.token_hex(8))
+    echo: bool = True
+    children: dict[str, Child] = field(default_factory=dict)
+
+    @property
+    def endpoint(self) -> str:
+        return f"tcp/127.0.0.1:{self.port}"
+
+    def _env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env[PARENT_ENV] = str(os.getpid())
+        env["SWARM_ADMIN_TOKEN"] = self.admin_token
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        return env
+
+    async def spawn(self, name: str, module: str, args: Sequence[str]) -> Child:
+        if name in self.children and self.children[name].process.returncode is None:
+            raise ValueError(f"{name} is already running")
+        proc = await asyncio.create_subprocess_exec(
+            sys.executable,
+            "-m",
+            module,
+            *args,
+            env=self._env(),
+            stdout=asyncio.subprocess.PIPE,
+            stderr=asyncio.subprocess.STDOUT,
+        )
+        child = Child(name, proc, asyncio.create_task(self._pump(name, proc)))
+        self.children[name] = child
+        return child
+
+    async def start_world(self, args: Sequence[str] = ()) -> Child:
+        return await self.spawn(
+            "world", "world.cli", ["--world", self.world_name, "--listen", self.endpoint, *args]
+        )
+
+    async def start_robot(self, robot_id: int, args: Sequence[str] = ()) -> Child:
+        return await self.spawn(
+            f"robot {robot_id}",
+            "clustering.main",
+            ["--id", str(robot_id), "--world", self.world_name, "--connect", self.endpoint, *args],
+        )
+
+    async def _pump(self, name: str, proc: asyncio.subprocess.Process) -> None:
+        assert proc.stdout is not None
+        async for raw in proc.stdout:
+            if self.echo:
+                sys.stdout.write(f"[{name}] {raw.decode(errors='replace')}")
+                sys.stdout.flush()
+
+    def signal(self, name: str, sig: int) -> None:
+        proc = self.children[name].process
+        if proc.returncode is None:
+            proc.send_signal(sig)
+
+    async def wait(self, name: str, timeout: float = GRACE_S) -> int | None:
+        proc = self.children[name].process
+        with contextlib.suppress(TimeoutError):
+            async with asyncio.timeout(timeout):
+                return await proc.wait()
+        return None
+
+    def alive(self) -> list[str]:
+        return [n for n, c in self.children.items() if c.process.returncode is None]
+
+    async def shutdown(self) -> None:
+        """SIGTERM robots then the world, SIGKILL whatever is left after the grace period."""
+        robots = [n for n in self.alive() if n != "world"]
+        for name in robots:
+            self.signal(name, signal.SIGTERM)
+        await asyncio.gather(*(self.wait(n) for n in robots))
+        if "world" in self.alive():
+            self.signal("world", signal.SIGTERM)
+            await self.wait("world")
+        for name in self.alive():
+            log.warning("%s did not stop in %.0f s; killing it", name, GRACE_S)
+            self.signal(name, signal.SIGKILL)
+            await self.wait(name)
+        for child in self.children.values():
+            with contextlib.suppress(asyncio.CancelledError):
+                await child.pump
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="swarm-launch",
+        description="Start a world and N robot processes on this machine "
+        "and stream their logs; Ctrl-C stops them all.",
+    )
+    p.add_argument("--robots", type=int, default=4, help="number of robots (default 4)")
+    p.add_argument("--strategy", default="wander", help="robot strategy (default wander)")
+    p.add_argument(
+        "--port", type=int, default=0, help="world TCP port on 127.0.0.1 (default: a free one)"
+    )
+    p.add_argument(
+        "--world-arg",
+        action="append",
+        default=[],
+        metavar="ARG",
+        help="extra argument for swarm-world, repeatable (e.g. --world-arg=--clock=realtime)",
+    )
+    p.add_argument(
+        "--robot-arg",
+        action="append",
+        default=[],
+        metavar="ARG",
+        help="extra argument for every swarm-robot, repeatable",
+    )
+    return p
+
+
+async def launch(args: argparse.Namespace) -> int:
+    launcher = Launcher(port=args.port or free_port())
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        await launcher.start_world(args.world_arg)
+        for rid in range(1, args.robots + 1):
+            await launcher.start_robot(
+                rid, ["--strategy", args.strategy, "--autostart", *args.robot_arg]
+            )
+        world = launcher.children["world"].process
+        waiter = asyncio.create_task(world.wait())
+        stopper = asyncio.create_task(stop.wait())
+        await asyncio.wait({waiter, stopper}, return_when=asyncio.FIRST_COMPLETED)
+        waiter.cancel()
+        stopper.cancel()
+    finally:
+        await launcher.shutdown()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.robots < 0:
+        print("swarm-launch: --robots cannot be negative", file=sys.stderr)
+        return 2
+    logging.basicConfig(level="INFO", format="%(asctime)s launch %(levelname)s %(message)s")
+    return asyncio.run(launch(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
