@@ -52,6 +52,14 @@ class Commander:
                     continue
                 self.history = [*self.history[-49:], (current, result)]
                 nxt = self.transition(current, result)
+                log.debug(
+                    "robot %d: %s -> %s (%s) at t=%.1f",
+                    self.devices.robot_id,
+                    current,
+                    nxt,
+                    result.value,
+                    self.devices.timer.now(),
+                )
                 if nxt not in self.behaviors:
                     raise ValueError(
                         f"transition from {current!r} on {result} names unknown {nxt!r}"

@@ -131,7 +131,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=CONNECT_TIMEOUT_S,
         help=f"seconds to keep trying to reach Zenoh at start (default {CONNECT_TIMEOUT_S:.0f})",
     )
-    p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    p.add_argument(
+        "--log-level",
+        default="INFO",
+        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+        help="logging threshold (default: INFO)",
+    )
     net.add_arguments(p)
     return p
 

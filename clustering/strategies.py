@@ -6,11 +6,13 @@ from collections.abc import Callable, Coroutine
 from typing import Any
 
 from clustering.behavior import Status
+from clustering.implicit import implicit_tasks
 from clustering.wander import wander_tasks
 from robotics.runtime import Devices
 
 StrategyFactory = Callable[[Devices, Status], list[Coroutine[Any, Any, None]]]
 
 STRATEGIES: dict[str, StrategyFactory] = {
+    "implicit": implicit_tasks,
     "wander": wander_tasks,
 }

@@ -38,7 +38,9 @@ class LCD:
     def flush(self, force: bool = False) -> None:
         now = time.monotonic()
         stale = now - self._last >= REPEAT_S
-        if not force and (now - self._last < MIN_INTERVAL_S or (self.lines == self._published and not stale)):
+        if not force and (
+            now - self._last < MIN_INTERVAL_S or (self.lines == self._published and not stale)
+        ):
             return
         self._published, self._last = list(self.lines), now
         self.session.put(

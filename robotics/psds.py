@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+from robotics.drive import DriveState
 from robotics.link import WorldLink
 
 
@@ -28,3 +30,11 @@ class PSDs:
         """Distances in metres; a free sensor reads its maximum range."""
         d = (await self.link.request(self.link.keys.sensor(self.link.robot_id, "psd"))).data
         return PsdReading(d["front"], d["left"], d["right"], d["t"])
+
+    async def read_with_drive(self) -> tuple[PsdReading, DriveState]:
+        """The PSDs and the drive state in one round trip, as SIR polls both every cycle."""
+        d = (await self.link.request(self.link.keys.sensor(self.link.robot_id, "state"))).data
+        p = d["psd"]
+        x, y, th = d["pose"]
+        drive = DriveState(d["t"], d["done"], d["remaining"], d["stalled"], x, y, math.degrees(th))
+        return PsdReading(p["front"], p["left"], p["right"], d["t"]), drive

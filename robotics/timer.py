@@ -34,6 +34,11 @@ from world.protocol import dumps, get_float, get_int, get_str, loads
 
 log = logging.getLogger("swarm.robot")
 MAX_SETTLE_PASSES = 100_000
+RESOLUTION_S = 0.05
+"""Sleeps end on multiples of 50 ms of simulated time, as RoBIOS timers ran on fixed ticks.
+
+Aligning every robot's wake-ups on one grid bounds the lockstep rounds to twenty per
+simulated second, however many robots and tasks there are."""
 
 
 def _ready_callbacks(loop: asyncio.AbstractEventLoop) -> int:
@@ -82,12 +87,13 @@ class Timer:
 
     # waiting -----------------------------------------------------------------------------------
     async def sleep(self, seconds: float) -> None:
-        """Wait `seconds` of simulated time (a non-positive wait still yields one tick)."""
-        await self.sleep_until(self.now() + max(0.0, seconds))
+        """Wait `seconds` of simulated time, ending on the next multiple of RESOLUTION_S."""
+        await self.sleep_until(self.now() + max(seconds, 1e-6))
 
     async def sleep_until(self, deadline: float) -> None:
         if not math.isfinite(deadline):
             raise ValueError(f"cannot sleep until {deadline}")
+        deadline = math.ceil(deadline / RESOLUTION_S - 1e-9) * RESOLUTION_S
         loop = asyncio.get_running_loop()
         fut: asyncio.Future[None] = loop.create_future()
         heapq.heappush(self._sleepers, (deadline, next(self._order), fut))

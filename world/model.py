@@ -73,8 +73,9 @@ class RobotModel:
     max_omega_rps: float = 4.0
     max_accel_mps2: float = 1.0
     max_alpha_rps2: float = 10.0
-    drive_force_n: float = 6.0
-    """Force the wheels can apply: enough to push a cube, not to move a wall."""
+    drive_force_n: float = 2.0
+    """Force the wheels can apply: enough to push one or two cubes (0.74 N of floor friction
+    each), not a whole cluster, nor a wall; so a push into a big cluster stalls."""
     color_hue_deg: float = 210.0
     camera: CameraModel = field(default_factory=CameraModel)
     psd: PsdModel = field(default_factory=PsdModel)

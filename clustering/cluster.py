@@ -1,0 +1,80 @@
+"""The cluster point (thesis 6.1.1, 6.2.2): the origin of the robot's global frame.
+
+Adopting a new cluster point re-bases the frame, so that the robot keeps pushing to
+(0, 0); the centre of density seen there later nudges the origin, because dead
+reckoning drifts and other robots move the cubes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from clustering import motion
+from clustering.sir import SIR, Pose2
+from clustering.vision import density
+from robotics.runtime import Devices
+
+SCAN_HEADINGS_DEG = (-20.0, 0.0, 20.0)
+"""The three images of a density estimate (6.2.2)."""
+ADJUST_GAIN = 0.5
+"""Share of the offset to the centre of density by which the origin moves per estimate."""
+
+
+@dataclass
+class ClusterPoint:
+    known: bool = False
+    density: float = 0.0
+    adopted_at: float = 0.0
+    """Simulated time at which this cluster point was first founded (for the age rule)."""
+
+    async def adopt(
+        self, d: Devices, sir: SIR, gx: float, gy: float, density_value: float, founded_at: float
+    ) -> None:
+        """Make global point (gx, gy) the new origin; the heading of the frame is kept."""
+        state = await d.drive.state()
+        await d.drive.set_position(state.x - gx, state.y - gy, state.theta_deg)
+        await sir.poll()
+        sir.cube = None
+        self.known, self.density, self.adopted_at = True, density_value, founded_at
+
+    async def shift(self, d: Devices, sir: SIR, gx: float, gy: float) -> None:
+        """Move the origin part of the way towards global point (gx, gy)."""
+        await self.adopt(d, sir, gx * ADJUST_GAIN, gy * ADJUST_GAIN, self.density, self.adopted_at)
+
+
+@dataclass(frozen=True)
+class Scan:
+    density: float
+    centre: tuple[float, float] | None
+    """Centre of density in the robot's global frame."""
+
+
+async def scan_density(d: Devices, sir: SIR) -> Scan:
+    """Three images at -20, 0 and +20 degrees from where the robot stands (6.2.2)."""
+    images = []
+    here = 0.0
+    for heading in SCAN_HEADINGS_DEG:
+        await motion.turn(d, sir, heading - here)
+        here = heading
+        images.append((await d.camera.frame()).image)
+    await motion.turn(d, sir, -here)
+    state = await d.drive.state()
+    est = density(images, sir.tables, d.image_filter, SCAN_HEADINGS_DEG)
+    if est.centre is None:
+        return Scan(est.density, None)
+    pose = Pose2(state.x, state.y, state.theta_deg)
+    return Scan(est.density, pose.to_global(*est.centre))
+
+
+def angle_at_cube_deg(
+    robot: Pose2, cube: tuple[float, float], target: tuple[float, float]
+) -> float:
+    """Angle between the lines robot-cube and cube-target (the 60 degree rule of 6.2.3)."""
+    ax, ay = cube[0] - robot.x, cube[1] - robot.y
+    bx, by = target[0] - cube[0], target[1] - cube[1]
+    na, nb = math.hypot(ax, ay), math.hypot(bx, by)
+    if na < 1e-9 or nb < 1e-9:
+        return 0.0
+    cos = max(-1.0, min(1.0, (ax * bx + ay * by) / (na * nb)))
+    return math.degrees(math.acos(cos))

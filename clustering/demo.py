@@ -1,0 +1,244 @@
+"""`swarm-demo`, the main job: a world and N clustering robots on this machine, no configuration.
+
+It runs until all cubes form one cluster or the simulated-time limit passes, shows a
+live progress line, and writes a JSON report and a PNG snapshot.  It is an observer:
+it reads the world's metrics, which no robot ever does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import math
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from clustering.strategies import STRATEGIES
+from robotics.launcher import Launcher
+from world import net
+from world.cli import parse_size, positive
+from world.protocol import Keys, dumps
+
+log = logging.getLogger("swarm.demo")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="swarm-demo", description="Run a world and N robots until the cubes form one cluster."
+    )
+    p.add_argument("--robots", type=int, default=6, help="number of robots (default 6)")
+    p.add_argument("--cubes", type=int, default=30, help="number of cubes (default 30)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the world and robots (default 1)")
+    p.add_argument(
+        "--arena",
+        type=parse_size,
+        default=(2.0, 2.0),
+        metavar="WxH",
+        help="arena in metres (default 2.0x2.0)",
+    )
+    p.add_argument(
+        "--clock",
+        choices=("lockstep", "realtime"),
+        default="lockstep",
+        help="clock mode (default lockstep)",
+    )
+    p.add_argument("--speed", type=positive, default=1.0, help="realtime speed factor (default 1)")
+    p.add_argument(
+        "--strategy",
+        choices=sorted(STRATEGIES),
+        default="implicit",
+        help="robot strategy (default implicit)",
+    )
+    p.add_argument(
+        "--timeout-sim",
+        type=positive,
+        default=3600.0,
+        metavar="SECONDS",
+        help="give up after this much simulated time (default 3600)",
+    )
+    p.add_argument("--report", metavar="FILE.json", help="write the JSON report here")
+    p.add_argument("--snapshot", metavar="FILE.png", help="write a top-down PNG at the end")
+    p.add_argument(
+        "--snapshot-every",
+        type=positive,
+        metavar="SIM_SECONDS",
+        help="also write FILE-<t>.png snapshots this often (needs --snapshot)",
+    )
+    p.add_argument("--no-noise", action="store_true", help="switch sensor and encoder noise off")
+    p.add_argument("--quiet", action="store_true", help="do not echo the processes' logs")
+    p.add_argument(
+        "--robot-arg", action="append", default=[], metavar="ARG", help="extra swarm-robot argument"
+    )
+    p.add_argument(
+        "--world-arg", action="append", default=[], metavar="ARG", help="extra swarm-world argument"
+    )
+    return p
+
+
+@dataclass
+class Progress:
+    started_wall: float = field(default_factory=time.monotonic)
+    metrics: dict[str, Any] = field(default_factory=dict)
+    time_to_single: float | None = None
+    time_to_90: float | None = None
+    changed: asyncio.Event = field(default_factory=asyncio.Event)
+
+    def update(self, m: dict[str, Any]) -> None:
+        self.metrics = m
+        if m.get("largest_fraction", 0) >= 0.9 and self.time_to_90 is None:
+            self.time_to_90 = m["t"]
+        if m.get("single_cluster") and self.time_to_single is None:
+            self.time_to_single = m["t"]
+        self.changed.set()
+
+
+async def run(args: argparse.Namespace) -> int:
+    launcher = Launcher(echo=not args.quiet)
+    keys = Keys(launcher.world_name)
+    w, h = args.arena
+    world_args = [
+        "--arena",
+        f"{w}x{h}",
+        "--cubes",
+        str(args.cubes),
+        "--seed",
+        str(args.seed),
+        "--clock",
+        args.clock,
+        "--speed",
+        str(args.speed),
+        "--admin-token",
+        launcher.admin_token,
+        "--log-level",
+        "WARNING",
+        *(["--no-noise"] if args.no_noise else []),
+        *args.world_arg,
+    ]
+    progress = Progress()
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    session: zenoh.Session | None = None
+    next_snap = args.snapshot_every or math.inf
+    try:
+        await launcher.start_world(world_args)
+        session = net.open_session(net.NetOptions(connect=(launcher.endpoint,)))
+        sub = session.declare_subscriber(
+            keys.metrics,
+            net.to_loop(loop, lambda s: progress.update(json.loads(s.payload.to_bytes()))),
+        )
+        for rid in range(1, args.robots + 1):
+            await launcher.start_robot(
+                rid,
+                [
+                    "--strategy",
+                    args.strategy,
+                    "--autostart",
+                    "--seed",
+                    str(args.seed),
+                    "--log-level",
+                    "WARNING",
+                    *args.robot_arg,
+                ],
+            )
+        while not stop.is_set():
+            progress.changed.clear()
+            try:
+                async with asyncio.timeout(30.0):
+                    await progress.changed.wait()
+            except TimeoutError:
+                log.warning("no metrics from the world for 30 s")
+                if "world" not in launcher.alive():
+                    break
+                continue
+            m = progress.metrics
+            _print_progress(m, progress, args)
+            if args.snapshot and m["t"] >= next_snap:
+                await _snapshot(
+                    session, keys, launcher.admin_token, _numbered(args.snapshot, m["t"])
+                )
+                next_snap += args.snapshot_every
+            if m.get("single_cluster") or m["t"] >= args.timeout_sim:
+                break
+        sys.stderr.write("\n")
+        m = progress.metrics
+        if args.snapshot and session is not None:
+            await _snapshot(session, keys, launcher.admin_token, args.snapshot)
+        sub.undeclare()
+        report = {
+            "clustered": progress.time_to_single is not None,
+            "time_to_single_cluster_s": progress.time_to_single,
+            "time_to_90pct_s": progress.time_to_90,
+            "sim_time_s": m.get("t", 0.0),
+            "wall_time_s": time.monotonic() - progress.started_wall,
+            "cubes": m.get("cubes"),
+            "largest_cluster": m.get("largest"),
+            "clusters": m.get("clusters"),
+            "robots_started": args.robots,
+            "robots_alive_end": m.get("robots_alive"),
+            "strategy": args.strategy,
+            "seed": args.seed,
+            "clock": args.clock,
+            "arena": [w, h],
+        }
+        if args.report:
+            Path(args.report).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.report).write_text(json.dumps(report, indent=1))
+        print(json.dumps(report))
+        return 0 if report["clustered"] else 1
+    finally:
+        if session is not None:
+            session.close()
+        await launcher.shutdown()
+
+
+def _numbered(path: str, t: float) -> str:
+    p = Path(path)
+    return str(p.with_name(f"{p.stem}-{int(t):05d}{p.suffix}"))
+
+
+async def _snapshot(session: zenoh.Session, keys: Keys, token: str, path: str) -> None:
+    replies = await net.query(
+        session,
+        keys.admin("snapshot"),
+        dumps({"token": token, "path": str(Path(path).resolve())}),
+        timeout=5.0,
+    )
+    if not replies or replies[0].ok is None:
+        log.warning("snapshot %s failed", path)
+
+
+def _print_progress(m: dict[str, Any], progress: Progress, args: argparse.Namespace) -> None:
+    wall = time.monotonic() - progress.started_wall
+    speed = m["t"] / wall if wall > 0 else 0.0
+    line = (
+        f"\rt={m['t']:7.1f}s sim  x{speed:5.1f}  clusters {m['clusters']:3d}  largest "
+        f"{m['largest']:3d}/{m['cubes']:<3d} ({100 * m['largest_fraction']:5.1f}%)  robots {m['robots_alive']}"
+    )
+    sys.stderr.write(line)
+    sys.stderr.flush()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.robots < 1 or args.cubes < 0:
+        print(
+            "swarm-demo: need at least one robot and a non-negative number of cubes",
+            file=sys.stderr,
+        )
+        return 2
+    logging.basicConfig(level="WARNING", format="%(asctime)s demo %(levelname)s %(message)s")
+    return asyncio.run(run(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,139 @@
+"""Explorer (thesis 6.2.5): drive straight, turn away from obstacles and from the own cluster.
+
+It returns when a cube is seen (outside the own cluster), when the wheels stall, or when
+another robot is probably met.  Turning away from an obstacle goes on until every PSD is
+free; a trapped robot slowly lowers the obstacle threshold.  The own cluster point is
+avoided, except after the cycles c-o-c, c-s-o-c, c-o-s-c or c-s-o-s-c (c: cluster-point
+avoidance, o: obstacle avoidance, s: straight driving), which allow crossing it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from clustering import motion
+from clustering.behavior import Behavior, Result, Status
+from clustering.cluster import ClusterPoint
+from clustering.sir import SIR
+from robotics.runtime import Devices
+
+CRUISE_MPS = 0.2
+OBSTACLE_M = 0.15
+MIN_OBSTACLE_M = 0.07
+THRESHOLD_DECAY = 0.85
+AVOID_CLUSTER_M = 0.35
+IN_CLUSTER_M = 0.22
+"""A cube seen this close to the own cluster point is part of the cluster: leave it."""
+STRAIGHT_EVENT_M = 0.15
+CROSSING_S = 6.0
+TURN_STEP_DEG = 30.0
+FRESH_S = 0.5
+CYCLES = (("c", "o", "c"), ("c", "s", "o", "c"), ("c", "o", "s", "c"), ("c", "s", "o", "s", "c"))
+
+
+def crossing_cycle(events: tuple[str, ...]) -> bool:
+    """True when the recent events end in one of the cycles that allow crossing (6.2.5)."""
+    return any(events[-len(c) :] == c for c in CYCLES)
+
+
+class Explorer(Behavior):
+    name = "Explorer"
+
+    def __init__(
+        self, d: Devices, sir: SIR, cluster: ClusterPoint, status: Status, rng: np.random.Generator
+    ) -> None:
+        self.d, self.sir, self.cluster, self.status, self.rng = d, sir, cluster, status, rng
+        self.events: deque[str] = deque(maxlen=5)
+        self.cross_until = -math.inf
+        self.threshold = OBSTACLE_M
+
+    def _note(self, event: str) -> None:
+        self.events.append(event)
+        if event == "c" and crossing_cycle(tuple(self.events)):
+            self.cross_until = self.d.timer.now() + CROSSING_S
+            self.events.clear()
+
+    def _cube_worth_pushing(self) -> bool:
+        cube = self.sir.cube
+        if cube is None or cube.t < self.d.timer.now() - FRESH_S:
+            return False
+        return not (self.cluster.known and math.hypot(cube.x, cube.y) < IN_CLUSTER_M)
+
+    async def run(self) -> Result:
+        d, sir = self.d, self.sir
+        await d.drive.set_speed(CRUISE_MPS, 0.0)
+        await sir.poll()
+        start = sir.pose
+        while True:
+            await sir.fresh()
+            assert sir.psd is not None
+            if sir.stalled:
+                await d.drive.stop()
+                return Result.STALLED
+            if self._cube_worth_pushing():
+                await d.drive.stop()
+                return Result.CUBE_FOUND
+            pose = sir.pose
+            if pose.distance(start.x, start.y) > STRAIGHT_EVENT_M and (
+                not self.events or self.events[-1] != "s"
+            ):
+                self.events.append("s")
+            if min(sir.psd.front, sir.psd.left, sir.psd.right) < self.threshold:
+                self._note("o")
+                if await self._turn_until_free() is motion.Outcome.STALLED:
+                    return Result.STALLED
+            elif self._heading_into_cluster():
+                self._note("c")
+                away = 1.0 if pose.bearing_deg(0.0, 0.0) < 0 else -1.0
+                await motion.turn(d, sir, away * float(self.rng.uniform(90, 150)))
+            else:
+                continue
+            await d.drive.set_speed(CRUISE_MPS, 0.0)
+            await sir.poll()
+            start = sir.pose
+
+    def _heading_into_cluster(self) -> bool:
+        if not self.cluster.known or self.d.timer.now() < self.cross_until:
+            return False
+        pose = self.sir.pose
+        return pose.distance(0.0, 0.0) < AVOID_CLUSTER_M and abs(pose.bearing_deg(0.0, 0.0)) < 60
+
+    async def _turn_until_free(self) -> motion.Outcome:
+        """Turn away until every PSD reads beyond the threshold, lowering it when trapped."""
+        d, sir = self.d, self.sir
+        assert sir.psd is not None
+        side = 1.0 if sir.psd.right < sir.psd.left else -1.0
+        turned = 0.0
+        while True:
+            out = await motion.turn(d, sir, side * TURN_STEP_DEG)
+            if out is motion.Outcome.STALLED:
+                return out
+            turned += TURN_STEP_DEG
+            assert sir.psd is not None
+            if min(sir.psd.front, sir.psd.left, sir.psd.right) >= self.threshold:
+                self.threshold = OBSTACLE_M
+                return motion.Outcome.DONE
+            if turned >= 360.0:
+                self.threshold = max(MIN_OBSTACLE_M, self.threshold * THRESHOLD_DECAY)
+                turned = 0.0
+
+
+class Avoider(Behavior):
+    """Back up and turn away from the obstacle (thesis 4.5, 5.3)."""
+
+    name = "Avoider"
+
+    def __init__(self, d: Devices, sir: SIR, rng: np.random.Generator) -> None:
+        self.d, self.sir, self.rng = d, sir, rng
+
+    async def run(self) -> Result:
+        d, sir = self.d, self.sir
+        await motion.straight(d, sir, -0.10, 0.15)
+        await sir.poll()
+        assert sir.psd is not None
+        side = 1.0 if sir.psd.right < sir.psd.left else -1.0
+        await motion.turn(d, sir, side * float(self.rng.uniform(90, 160)))
+        return Result.DONE

@@ -1,0 +1,68 @@
+"""Monitored motion primitives shared by the behaviours: every move watches PSDs and stall."""
+
+from __future__ import annotations
+
+import enum
+
+from clustering.sir import SIR
+from robotics.runtime import Devices
+
+TURN_SPEED_DEG = 90.0
+SEGMENT_TIMEOUT_S = 20.0
+
+
+class Outcome(enum.Enum):
+    DONE = "done"
+    OBSTACLE = "obstacle"
+    STALLED = "stalled"
+
+
+async def turn(
+    d: Devices, sir: SIR, angle_deg: float, speed_deg: float = TURN_SPEED_DEG
+) -> Outcome:
+    """Turn on the spot; only a stall ends it early."""
+    if abs(angle_deg) < 0.5:
+        return Outcome.DONE
+    await d.drive.turn(angle_deg, speed_deg)
+    return await _follow(d, sir, None)
+
+
+async def straight(
+    d: Devices, sir: SIR, distance: float, speed: float, obstacle_m: float | None = None
+) -> Outcome:
+    """Drive straight; moving forward, an obstacle nearer than `obstacle_m` stops it."""
+    if abs(distance) < 0.005:
+        return Outcome.DONE
+    await d.drive.straight(distance, speed)
+    return await _follow(d, sir, obstacle_m if distance > 0 else None)
+
+
+async def curve(
+    d: Devices,
+    sir: SIR,
+    distance: float,
+    angle_deg: float,
+    speed: float,
+    obstacle_m: float | None = None,
+) -> Outcome:
+    await d.drive.curve(distance, angle_deg, speed)
+    return await _follow(d, sir, obstacle_m)
+
+
+async def _follow(d: Devices, sir: SIR, obstacle_m: float | None) -> Outcome:
+    deadline = d.timer.now() + SEGMENT_TIMEOUT_S
+    sir.stall_count = 0
+    while True:
+        await sir.fresh()
+        assert sir.drive is not None and sir.psd is not None
+        if sir.stalled:
+            await d.drive.stop()
+            return Outcome.STALLED
+        if obstacle_m is not None and sir.psd.front < obstacle_m:
+            await d.drive.stop()
+            return Outcome.OBSTACLE
+        if sir.drive.done:
+            return Outcome.DONE
+        if d.timer.now() > deadline:
+            await d.drive.stop()
+            return Outcome.STALLED

@@ -1,0 +1,233 @@
+"""Pusher (thesis 6.2.3, figure 11): approach a cube and push it to the cluster point.
+
+Steps, as numbered in the thesis:
+1. the cube's distance comes from SIR's sighting;
+2. move to a fixed distance from the cube;
+3. estimate the density there, and if this spot is denser than the own cluster point,
+   adopt it as the new cluster point and abort the approach;
+4. if the angle between the lines robot-cube and cube-cluster point is below 60 degrees,
+   go straight for the cube and push;
+5. otherwise move closer, to about one robot length;
+6. choose from the PSDs whether to drive round the cube on the left or the right;
+7. drive round it until an obstacle is in front or robot, cube and cluster point line up;
+8. if stopped by an obstacle with the cluster point behind, drive round the other way;
+9. push the cube along a curve to the cluster point.
+While pushing, a cube that is no longer in front (PSD and camera) is lost; the robot
+backs up and looks 20 degrees to either side to find it again, or gives up.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+
+from clustering import motion
+from clustering.behavior import Behavior, Result, Status
+from clustering.cluster import ClusterPoint, angle_at_cube_deg, scan_density
+from clustering.sir import SIR, CubeEstimate
+from robotics.runtime import Devices
+
+log = logging.getLogger("swarm.robot")
+APPROACH_M = 0.30
+"""The fixed distance of step 2, from which every density estimate is taken (6.2.2)."""
+ROBOT_LENGTH_M = 0.15
+ALIGNED_DEG = 60.0
+LINED_UP_DEG = 15.0
+ARC_STEP_DEG = 20.0
+SPEED = 0.15
+PUSH_SPEED = 0.12
+STEER_GAIN = 1.5
+MAX_STEER_DEG = 35.0
+ARRIVE_M = 0.14
+"""Robot centre this close to the cluster point: the pushed cube is on it."""
+CLUSTER_BLOCKS_M = 0.45
+"""Stalled this close to the cluster point: the cluster's cubes are too many to push on."""
+CONTACT_M = 0.06 + 0.025 + 0.005
+"""Robot radius plus half a cube: the centre distance at which the robot touches the cube."""
+ADOPT_MARGIN = 1.3
+"""A spot must be this much denser than the own cluster to be adopted (no dithering)."""
+POSSESSION_PSD_M = 0.18
+POSSESSION_SIGHT_M = 0.16
+LOST_CHECKS = 3
+REDETECT_DEG = 20.0
+BACK_OFF_M = 0.20
+
+
+class Pusher(Behavior):
+    name = "Pusher"
+
+    def __init__(
+        self, d: Devices, sir: SIR, cluster: ClusterPoint, status: Status, rng: np.random.Generator
+    ) -> None:
+        self.d, self.sir, self.cluster, self.status, self.rng = d, sir, cluster, status, rng
+
+    async def run(self) -> Result:
+        cube = self.sir.cube
+        if cube is None:
+            return Result.GAVE_UP
+        cube = await self._approach(cube)  # steps 1 and 2
+        if cube is None:
+            return Result.GAVE_UP
+        scan = await scan_density(self.d, self.sir)  # step 3
+        log.debug(
+            "robot %d: cube at (%.2f, %.2f), density here %.3f, own %.3f",
+            self.d.robot_id,
+            cube.x,
+            cube.y,
+            scan.density,
+            self.cluster.density,
+        )
+        if self._denser(scan.density):
+            gx, gy = scan.centre or (cube.x, cube.y)
+            await self.cluster.adopt(self.d, self.sir, gx, gy, scan.density, self.d.timer.now())
+            self.status.density = scan.density
+            return Result.NEW_CLUSTER
+        cube = await self._relocate()
+        if cube is None:
+            return Result.GAVE_UP
+        if angle_at_cube_deg(self.sir.pose, (cube.x, cube.y), (0.0, 0.0)) >= ALIGNED_DEG:
+            outcome = await self._go_round(cube)  # steps 5 to 8
+            if outcome is not None:
+                return outcome
+        return await self._push(cube)  # step 9
+
+    def _denser(self, value: float) -> bool:
+        if value <= 0.0:
+            return False
+        return not self.cluster.known or value > self.cluster.density * ADOPT_MARGIN
+
+    async def _face(self, x: float, y: float) -> motion.Outcome:
+        return await motion.turn(self.d, self.sir, self.sir.pose.bearing_deg(x, y))
+
+    async def _approach(self, cube: CubeEstimate) -> CubeEstimate | None:
+        for _ in range(3):
+            if await self._face(cube.x, cube.y) is motion.Outcome.STALLED:
+                return None
+            gap = self.sir.pose.distance(cube.x, cube.y) - APPROACH_M
+            if abs(gap) > 0.04:
+                out = await motion.straight(self.d, self.sir, gap, SPEED, obstacle_m=0.08)
+                if out is not motion.Outcome.DONE:
+                    return None
+            found = await self._relocate()
+            if found is None:
+                return None
+            cube = found
+            if abs(self.sir.pose.distance(cube.x, cube.y) - APPROACH_M) <= 0.06:
+                return cube
+        return cube
+
+    async def _relocate(self) -> CubeEstimate | None:
+        """A fresh sighting; if the cube is not in view, look 20 degrees to either side."""
+        for turn in (0.0, -REDETECT_DEG, 2 * REDETECT_DEG):
+            if turn:
+                await motion.turn(self.d, self.sir, turn)
+            found = await self.sir.look()
+            if found is not None:
+                return found
+        await motion.turn(self.d, self.sir, -REDETECT_DEG)
+        return None
+
+    async def _go_round(self, cube: CubeEstimate) -> Result | None:
+        """Steps 5 to 8: close in, then circle the cube until lined up with the cluster point."""
+        d, sir = self.d, self.sir
+        gap = sir.pose.distance(cube.x, cube.y) - ROBOT_LENGTH_M
+        if await motion.straight(d, sir, gap, SPEED, obstacle_m=0.06) is motion.Outcome.STALLED:
+            return Result.STALLED
+        await sir.poll()
+        assert sir.psd is not None
+        side = 1.0 if sir.psd.left >= sir.psd.right else -1.0  # step 6: the freer side
+        for attempt in range(2):
+            result = await self._circle(cube, side)
+            if result is motion.Outcome.DONE:
+                return None
+            if result is motion.Outcome.STALLED:
+                return Result.STALLED
+            # Step 8: an obstacle; with the cluster point behind, try the other way round.
+            if abs(sir.pose.bearing_deg(0.0, 0.0)) < 90 or attempt == 1:
+                return None
+            side = -side
+        return None
+
+    async def _circle(self, cube: CubeEstimate, side: float) -> motion.Outcome:
+        """Drive round the cube on `side` (+1 left, -1 right) in arcs centred on it."""
+        d, sir = self.d, self.sir
+        radius = max(ROBOT_LENGTH_M, sir.pose.distance(cube.x, cube.y))
+        await self._face(cube.x, cube.y)
+        await motion.turn(d, sir, side * 90.0)
+        arc = math.radians(ARC_STEP_DEG) * radius
+        for _ in range(int(360 / ARC_STEP_DEG)):
+            out = await motion.curve(d, sir, arc, -side * ARC_STEP_DEG, SPEED, obstacle_m=0.07)
+            if out is not motion.Outcome.DONE:
+                return out
+            if angle_at_cube_deg(sir.pose, (cube.x, cube.y), (0.0, 0.0)) < LINED_UP_DEG:
+                await self._face(cube.x, cube.y)
+                return motion.Outcome.DONE
+        return motion.Outcome.OBSTACLE
+
+    async def _push(self, cube: CubeEstimate) -> Result:
+        d, sir = self.d, self.sir
+        if await self._face(cube.x, cube.y) is motion.Outcome.STALLED:
+            return Result.STALLED
+        contact = sir.pose.distance(cube.x, cube.y) - CONTACT_M
+        await motion.straight(d, sir, contact, SPEED)
+        redetects = 0
+        lost = 0
+        while True:
+            pose = sir.pose
+            steer = max(-MAX_STEER_DEG, min(MAX_STEER_DEG, STEER_GAIN * pose.bearing_deg(0.0, 0.0)))
+            await d.drive.set_speed(PUSH_SPEED, steer)
+            await sir.fresh()
+            assert sir.psd is not None
+            to_cluster = sir.pose.distance(0.0, 0.0)
+            if to_cluster < ARRIVE_M:
+                log.debug(
+                    "robot %d: delivered at %.2f m from the cluster point", d.robot_id, to_cluster
+                )
+                return await self._delivered()
+            if sir.stalled:
+                await d.drive.stop()
+                if to_cluster < CLUSTER_BLOCKS_M:
+                    log.debug("robot %d: blocked by the cluster at %.2f m", d.robot_id, to_cluster)
+                    return await self._delivered()
+                return Result.STALLED
+            holding = sir.psd.front < POSSESSION_PSD_M or (
+                sir.cube is not None and sir.cube.distance < POSSESSION_SIGHT_M
+            )
+            lost = 0 if holding else lost + 1
+            if lost >= LOST_CHECKS:
+                log.debug(
+                    "robot %d: cube lost at %.2f m from the cluster point", d.robot_id, to_cluster
+                )
+                await d.drive.stop()
+                redetects += 1
+                if redetects > 2:
+                    return Result.CUBE_LOST
+                await motion.straight(d, sir, -0.10, SPEED)
+                found = await self._relocate()
+                if found is None:
+                    return Result.CUBE_LOST
+                await self._face(found.x, found.y)
+                await motion.straight(
+                    d, sir, sir.pose.distance(found.x, found.y) - CONTACT_M, SPEED
+                )
+                lost = 0
+
+    async def _delivered(self) -> Result:
+        """Back off to the fixed distance, re-estimate the cluster and nudge its position."""
+        d, sir = self.d, self.sir
+        await d.drive.stop()
+        self.status.cubes_pushed += 1
+        await motion.straight(d, sir, -BACK_OFF_M, SPEED)
+        await self._face(0.0, 0.0)
+        scan = await scan_density(d, sir)
+        if scan.density > 0:
+            self.cluster.density = scan.density
+            self.status.density = scan.density
+            if scan.centre is not None and math.hypot(*scan.centre) < 0.3:
+                await self.cluster.shift(d, sir, *scan.centre)
+        await motion.turn(
+            d, sir, float(self.rng.choice([-1.0, 1.0])) * float(self.rng.uniform(120, 180))
+        )
+        return Result.DONE

@@ -1,0 +1,134 @@
+"""SIR, Sensors and Image Recognition (thesis 4.8, 5.3, 6.2.1): the robot's picture of its surroundings.
+
+The SIR task polls the PSDs and the drive state, grabs camera frames and runs the cube
+detection of 6.2.1 on each, and keeps only the latest estimates for the behaviours.
+
+The race of thesis 6.3.3 (the Pusher reading x of one estimate and y of the next) cannot
+happen here: all tasks share one thread, a task is only ever switched at an `await`, and
+SIR replaces an estimate by a new immutable object in one assignment, so a behaviour
+always reads a consistent (x, y).  It would be harmless anyway, for the reason the thesis
+gives: successive estimates converge on the cube.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from dataclasses import dataclass
+
+from clustering.vision import DistanceTables, detect_cube
+from robotics.drive import DriveState
+from robotics.errors import WorldUnavailable
+from robotics.psds import PsdReading
+from robotics.runtime import Devices, until_world
+
+PSD_PERIOD_S = 0.1
+CAMERA_PERIOD_S = 0.3
+"""About three frames a simulated second; the EyeBot managed one or two (thesis 2.1)."""
+FRESH_TIMEOUT_S = 0.5
+STALL_LIMIT = 3
+"""Consecutive stalled readings before the wheels count as stalled (thesis 6.4.2)."""
+
+
+@dataclass(frozen=True)
+class CubeEstimate:
+    """A sighted cube, in the robot's global frame (cluster point at the origin, 6.1.1)."""
+
+    x: float
+    y: float
+    t: float
+    distance: float
+    """Distance from the robot centre when it was seen."""
+    frame: int
+
+
+@dataclass(frozen=True)
+class Pose2:
+    x: float
+    y: float
+    theta_deg: float
+
+    def to_local(self, gx: float, gy: float) -> tuple[float, float]:
+        """A global point in this pose's local frame (x forward, y left)."""
+        th = math.radians(self.theta_deg)
+        dx, dy = gx - self.x, gy - self.y
+        return math.cos(th) * dx + math.sin(th) * dy, -math.sin(th) * dx + math.cos(th) * dy
+
+    def to_global(self, fx: float, ly: float) -> tuple[float, float]:
+        th = math.radians(self.theta_deg)
+        return self.x + math.cos(th) * fx - math.sin(th) * ly, self.y + math.sin(
+            th
+        ) * fx + math.cos(th) * ly
+
+    def bearing_deg(self, gx: float, gy: float) -> float:
+        fx, ly = self.to_local(gx, gy)
+        return math.degrees(math.atan2(ly, fx))
+
+    def distance(self, gx: float, gy: float) -> float:
+        return math.hypot(gx - self.x, gy - self.y)
+
+
+class SIR:
+    def __init__(self, devices: Devices, tables: DistanceTables) -> None:
+        self.d, self.tables = devices, tables
+        self.psd: PsdReading | None = None
+        self.drive: DriveState | None = None
+        self.cube: CubeEstimate | None = None
+        self.frames = 0
+        self.stall_count = 0
+        self._updated = asyncio.Event()
+
+    @property
+    def pose(self) -> Pose2:
+        d = self.drive
+        return Pose2(d.x, d.y, d.theta_deg) if d else Pose2(0.0, 0.0, 0.0)
+
+    @property
+    def stalled(self) -> bool:
+        return self.stall_count >= STALL_LIMIT
+
+    async def poll(self) -> None:
+        """One PSD and drive-state reading (behaviours call it too when they need it now)."""
+        self.psd, self.drive = await self.d.psds.read_with_drive()
+        self.stall_count = self.stall_count + 1 if self.drive.stalled else 0
+        updated, self._updated = self._updated, asyncio.Event()
+        updated.set()
+
+    async def fresh(self) -> None:
+        """Wait for SIR's next reading; read now if the SIR task has not delivered one in time."""
+        try:
+            await self.d.timer.wait_for(self._updated.wait(), FRESH_TIMEOUT_S)
+        except TimeoutError:
+            await self.poll()
+
+    async def look(self) -> CubeEstimate | None:
+        """Grab a frame and run the cube detection; the latest sighting (or None) is kept."""
+        frame = await self.d.camera.frame()
+        state = await self.d.drive.state()
+        self.drive = state
+        self.frames += 1
+        sighting = detect_cube(frame.image, self.tables, self.d.image_filter)
+        if sighting is None:
+            self.cube = None
+            return None
+        pose = Pose2(state.x, state.y, state.theta_deg)
+        gx, gy = pose.to_global(sighting.forward, sighting.left)
+        self.cube = CubeEstimate(
+            gx, gy, frame.t, math.hypot(sighting.forward, sighting.left), self.frames
+        )
+        return self.cube
+
+    async def run(self) -> None:
+        """Task: keep the estimates fresh (thesis 4.8: this process runs continuously)."""
+        timer = self.d.timer
+        next_frame = 0.0
+        while True:
+            try:
+                await until_world(self.d)
+                await self.poll()
+                if timer.now() >= next_frame:
+                    await self.look()
+                    next_frame = timer.now() + CAMERA_PERIOD_S
+            except WorldUnavailable:
+                continue
+            await timer.sleep(PSD_PERIOD_S)

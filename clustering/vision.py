@@ -1,0 +1,254 @@
+"""Image recognition of SIR (thesis 5.3): cube detection (6.2.1) and density estimation (6.2.2).
+
+Both work on hues only (6.1.2).  Where a cube is comes from its lowest visible image row and
+its column offset from the image centre, through the per-camera `DistanceTables` that the
+thesis measured by hand and `clustering.calibration` measures in a rendered world.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from robotics.imagefilter import HUE_LEVELS, ImageFilter
+
+TABLES_FORMAT = "swarm-distance-tables/1"
+"""Format tag of the tables JSON, checked by `DistanceTables.from_json`."""
+
+
+@dataclass(frozen=True)
+class DistanceTables:
+    """The thesis' row2Meter, yFactor and yFactorMinus tables plus the cube's hue (6.2.1).
+
+    Entry i of each table is for image row i (row 0 at the top).  NaN in the float tables and 0
+    in `min_cube_px` mark rows the calibration never saw a cube's lowest pixel on (beyond its
+    range): no distance is known there, so the detector does not scan them.  Compare tables by
+    `to_json()`, as those NaNs make `==` false even for identical tables.
+    """
+
+    row2meter: tuple[float, ...]
+    """Forward distance (m) from the robot centre to the centre of a cube whose lowest visible
+    pixel is on row i."""
+    y_factor: tuple[float, ...]
+    """Lateral metres per pixel of column offset, for objects left of the image centre."""
+    y_factor_minus: tuple[float, ...]
+    """The same for objects right of the image centre (the thesis keeps two tables)."""
+    min_cube_px: tuple[int, ...]
+    """Shortest run of cube-hue pixels on row i that counts as a cube."""
+    cube_hue: int
+    """Hue of the cubes on the 0..252 scale of `ImageFilter`."""
+    hue_tolerance: int
+    """Largest hue deviation (levels) of a pixel still taken as cube-coloured."""
+    image_width: int = 80
+    """Columns of the camera image; the column offset is measured from its centre."""
+
+    def __post_init__(self) -> None:
+        rows = len(self.row2meter)
+        lengths = {len(self.y_factor), len(self.y_factor_minus), len(self.min_cube_px)}
+        if rows == 0 or lengths != {rows}:
+            raise ValueError("all distance tables need one entry per image row")
+        if not 0 <= self.cube_hue < HUE_LEVELS or self.hue_tolerance < 0:
+            raise ValueError(f"bad cube hue {self.cube_hue} or tolerance {self.hue_tolerance}")
+        if self.image_width <= 0 or any(n < 0 for n in self.min_cube_px):
+            raise ValueError("image width must be positive and minimum run lengths >= 0")
+
+    @property
+    def height(self) -> int:
+        """Rows of the camera image."""
+        return len(self.row2meter)
+
+    def locate(self, row: float, col: float) -> tuple[float, float]:
+        """(forward, left) metres in the robot's local frame (6.1.1: x forward, y left).
+
+        `row` and `col` are pixel indices and may be fractional (a mean position, as in 6.2.2);
+        tables are interpolated linearly between rows.  NaN outside the calibrated rows.
+        """
+        if not 0.0 <= row <= self.height - 1:
+            raise ValueError(f"row {row} is outside 0..{self.height - 1}")
+        offset = (self.image_width - 1) / 2.0 - col
+        factor = self.y_factor if offset > 0.0 else self.y_factor_minus
+        return _at_row(self.row2meter, row), offset * _at_row(factor, row)
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON data; NaN, which JSON lacks, is written as null."""
+        return {
+            "format": TABLES_FORMAT,
+            "image_width": self.image_width,
+            "cube_hue": self.cube_hue,
+            "hue_tolerance": self.hue_tolerance,
+            "row2meter": [_or_null(v) for v in self.row2meter],
+            "y_factor": [_or_null(v) for v in self.y_factor],
+            "y_factor_minus": [_or_null(v) for v in self.y_factor_minus],
+            "min_cube_px": list(self.min_cube_px),
+        }
+
+    @staticmethod
+    def from_json(data: dict[str, Any]) -> DistanceTables:
+        if data.get("format") != TABLES_FORMAT:
+            raise ValueError(f"not distance tables of format {TABLES_FORMAT!r}")
+        try:
+            return DistanceTables(
+                row2meter=_floats(data["row2meter"]),
+                y_factor=_floats(data["y_factor"]),
+                y_factor_minus=_floats(data["y_factor_minus"]),
+                min_cube_px=tuple(int(n) for n in data["min_cube_px"]),
+                cube_hue=int(data["cube_hue"]),
+                hue_tolerance=int(data["hue_tolerance"]),
+                image_width=int(data["image_width"]),
+            )
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"bad distance tables: {exc!r}") from exc
+
+    @staticmethod
+    def load(path: str | Path) -> DistanceTables:
+        return DistanceTables.from_json(json.loads(Path(path).read_text(encoding="utf-8")))
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_json(), indent=1) + "\n", encoding="utf-8")
+
+
+def default_tables() -> DistanceTables:
+    """The tables calibrated for the default EyeBot model, shipped as package data."""
+    text = resources.files("clustering").joinpath("data/eyebot_tables.json").read_text("utf-8")
+    return DistanceTables.from_json(json.loads(text))
+
+
+@dataclass(frozen=True)
+class CubeSighting:
+    """The first cube run found by the 6.2.1 scan, and where it puts the cube."""
+
+    row: int
+    start: int
+    """First column of the run."""
+    end: int
+    """Last column of the run (inclusive)."""
+    centre: float
+    """Mean of start and end: the column the lateral offset is taken from."""
+    forward: float
+    """Metres ahead of the robot centre, local frame (6.1.1)."""
+    left: float
+    """Metres to the left of the robot centre, local frame (6.1.1)."""
+
+
+def runs(mask: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """(start, end) inclusive of each run of True in a 1-D mask, left to right."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([False], mask, [False])).astype(np.int8)))
+    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def detect_cube(
+    rgb: npt.NDArray[np.uint8], tables: DistanceTables, image_filter: ImageFilter
+) -> CubeSighting | None:
+    """Thesis 6.2.1: the nearest cube in an RGB frame, or None.
+
+    Rows are scanned from the bottom up (the nearest floor first), each left to right, and only
+    the row under consideration is converted to hues.  The first run of cube-hue pixels at least
+    `min_cube_px[row]` long is the cube: its row gives the distance, its centre column the
+    lateral offset.  Rows without a calibrated distance are skipped.
+    """
+    if rgb.shape[:2] != (tables.height, tables.image_width):
+        raise ValueError(f"image {rgb.shape} does not match tables for {tables.image_width} cols")
+    for row in range(tables.height - 1, -1, -1):
+        need = tables.min_cube_px[row]
+        if need == 0:
+            continue
+        hues = image_filter.hue_row(rgb, row)
+        mask = image_filter.hue_mask(hues, tables.cube_hue, tables.hue_tolerance)
+        for start, end in runs(mask):
+            if end - start + 1 >= need:
+                centre = (start + end) / 2.0
+                forward, left = tables.locate(row, centre)
+                return CubeSighting(row, start, end, centre, forward, left)
+    return None
+
+
+@dataclass(frozen=True)
+class DensityEstimate:
+    """Thesis 6.2.2: how much cube colour the robot sees, and where its centre is."""
+
+    density: float
+    """Sum over the images of each one's share of cube-hue pixels: 0.0 .. number of images."""
+    shares: tuple[float, ...]
+    """Share of cube-hue pixels in each image, in the order given."""
+    densest: int | None
+    """Index of the image with the largest share (the first on ties); None if no cube is seen."""
+    centre: tuple[float, float] | None
+    """Centre of density as (forward, left) metres in the robot frame at heading 0; None if no
+    cube is seen, or the densest image's cubes all lie beyond the calibrated rows."""
+
+
+def density(
+    images: Sequence[npt.NDArray[np.uint8]],
+    tables: DistanceTables,
+    image_filter: ImageFilter,
+    headings_deg: Sequence[float],
+) -> DensityEstimate:
+    """Thesis 6.2.2: cube density from images taken after turning in place by `headings_deg`.
+
+    The thesis takes three, at 0, -20 and +20 degrees (counter-clockwise positive).  The centre
+    of density is a weighted mean (row, col) of the cube-hue pixels in the densest image, found
+    in the robot frame through the tables as in 6.2.1 and turned back by that image's heading.
+    Two choices keep it on the cubes rather than in front of or behind them: each pixel stands
+    for the floor point under it, the bottom of its column's run of cube pixels, because the
+    tables give distances for a cube's lowest row and a face's upper pixels would read as far
+    away; and each weighs the floor area one pixel covers there (y_factor squared), so that a
+    far cube, small in the image, counts as much as a near one.
+    """
+    if len(images) != len(headings_deg) or not images:
+        raise ValueError("give one heading per image, and at least one image")
+    masks = [
+        image_filter.hue_mask(image_filter.hue(image), tables.cube_hue, tables.hue_tolerance)
+        for image in images
+    ]
+    shares = tuple(float(mask.mean()) for mask in masks)
+    total = math.fsum(shares)
+    if total == 0.0:
+        return DensityEstimate(0.0, shares, None, None)
+    densest = int(np.argmax(shares))
+    rows, cols = np.nonzero(masks[densest])
+    floor_rows = _footprint_rows(masks[densest])[rows, cols]
+    weights = np.asarray(tables.y_factor)[floor_rows] ** 2
+    known = np.isfinite(weights)
+    if not known.any():
+        return DensityEstimate(total, shares, densest, None)
+    weights, floor_rows, cols = weights[known], floor_rows[known], cols[known]
+    forward, left = tables.locate(
+        float(np.average(floor_rows, weights=weights)), float(np.average(cols, weights=weights))
+    )
+    turn = math.radians(headings_deg[densest])
+    c, s = math.cos(turn), math.sin(turn)
+    return DensityEstimate(total, shares, densest, (c * forward - s * left, s * forward + c * left))
+
+
+def _footprint_rows(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.intp]:
+    """For each pixel, the lowest row of the vertical run of True it belongs to in its column."""
+    height = mask.shape[0]
+    below = np.full(mask.shape, height - 1, dtype=np.intp)
+    for row in range(height - 2, -1, -1):
+        below[row] = np.where(mask[row + 1], below[row + 1], row)
+    return below
+
+
+def _at_row(table: Sequence[float], row: float) -> float:
+    """Linear interpolation of a per-row table at a fractional row; NaN propagates."""
+    low = math.floor(row)
+    frac = row - low
+    if frac == 0.0:
+        return table[low]
+    return (1.0 - frac) * table[low] + frac * table[low + 1]
+
+
+def _or_null(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def _floats(values: Sequence[float | None]) -> tuple[float, ...]:
+    return tuple(math.nan if v is None else float(v) for v in values)
