@@ -87,9 +87,13 @@ def build_parser() -> argparse.ArgumentParser:
 class Progress:
     started_wall: float = field(default_factory=time.monotonic)
     metrics: dict[str, Any] = field(default_factory=dict)
+    truth: dict[str, Any] = field(default_factory=dict)
     time_to_single: float | None = None
     time_to_90: float | None = None
     changed: asyncio.Event = field(default_factory=asyncio.Event)
+
+    def set_truth(self, truth: dict[str, Any]) -> None:
+        self.truth = truth
 
     def update(self, m: dict[str, Any]) -> None:
         self.metrics = m
@@ -136,6 +140,10 @@ async def run(args: argparse.Namespace) -> int:
             keys.metrics,
             net.to_loop(loop, lambda s: progress.update(json.loads(s.payload.to_bytes()))),
         )
+        truth_sub = session.declare_subscriber(
+            keys.truth,
+            net.to_loop(loop, lambda s: progress.set_truth(json.loads(s.payload.to_bytes()))),
+        )
         for rid in range(1, args.robots + 1):
             await launcher.start_robot(
                 rid,
@@ -174,6 +182,7 @@ async def run(args: argparse.Namespace) -> int:
         if args.snapshot and session is not None:
             await _snapshot(session, keys, launcher.admin_token, args.snapshot)
         sub.undeclare()
+        truth_sub.undeclare()
         report = {
             "clustered": progress.time_to_single is not None,
             "time_to_single_cluster_s": progress.time_to_single,
@@ -189,6 +198,8 @@ async def run(args: argparse.Namespace) -> int:
             "seed": args.seed,
             "clock": args.clock,
             "arena": [w, h],
+            "cubes_against_walls": against_walls(progress.truth),
+            "final_cubes": progress.truth.get("cubes", []),
         }
         if args.report:
             Path(args.report).parent.mkdir(parents=True, exist_ok=True)
@@ -199,6 +210,18 @@ async def run(args: argparse.Namespace) -> int:
         if session is not None:
             session.close()
         await launcher.shutdown()
+
+
+WALL_BAND_CUBES = 1.5
+"""A cube whose centre is within 1.5 edges of a wall counts as against it (robots cannot get behind it)."""
+
+
+def against_walls(truth: dict[str, Any]) -> int:
+    if not truth:
+        return 0
+    w, h = truth["arena"]["width"], truth["arena"]["height"]
+    band = WALL_BAND_CUBES * truth["cube_size"]
+    return sum(1 for x, y, _ in truth["cubes"] if min(x, y, w - x, h - y) < band)
 
 
 def _numbered(path: str, t: float) -> str:

@@ -27,6 +27,8 @@ THRESHOLD_DECAY = 0.85
 AVOID_CLUSTER_M = 0.35
 IN_CLUSTER_M = 0.22
 """A cube seen this close to the own cluster point is part of the cluster: leave it."""
+NEAR_CLUSTER_M = 0.5
+"""Nearer than this, a cube that the camera sees joined to others is in the cluster too."""
 STRAIGHT_EVENT_M = 0.15
 CROSSING_S = 6.0
 TURN_STEP_DEG = 30.0
@@ -46,21 +48,24 @@ class Explorer(Behavior):
         self, d: Devices, sir: SIR, cluster: ClusterPoint, status: Status, rng: np.random.Generator
     ) -> None:
         self.d, self.sir, self.cluster, self.status, self.rng = d, sir, cluster, status, rng
-        self.events: deque[str] = deque(maxlen=5)
+        self.trace: deque[str] = deque(maxlen=5)
         self.cross_until = -math.inf
         self.threshold = OBSTACLE_M
 
     def _note(self, event: str) -> None:
-        self.events.append(event)
-        if event == "c" and crossing_cycle(tuple(self.events)):
+        self.trace.append(event)
+        if event == "c" and crossing_cycle(tuple(self.trace)):
             self.cross_until = self.d.timer.now() + CROSSING_S
-            self.events.clear()
+            self.trace.clear()
 
     def _cube_worth_pushing(self) -> bool:
         cube = self.sir.cube
         if cube is None or cube.t < self.d.timer.now() - FRESH_S:
             return False
-        return not (self.cluster.known and math.hypot(cube.x, cube.y) < IN_CLUSTER_M)
+        if not self.cluster.known:
+            return True
+        r = math.hypot(cube.x, cube.y)
+        return not (r < IN_CLUSTER_M or (r < NEAR_CLUSTER_M and cube.grouped))
 
     async def run(self) -> Result:
         d, sir = self.d, self.sir
@@ -78,9 +83,9 @@ class Explorer(Behavior):
                 return Result.CUBE_FOUND
             pose = sir.pose
             if pose.distance(start.x, start.y) > STRAIGHT_EVENT_M and (
-                not self.events or self.events[-1] != "s"
+                not self.trace or self.trace[-1] != "s"
             ):
-                self.events.append("s")
+                self.trace.append("s")
             if min(sir.psd.front, sir.psd.left, sir.psd.right) < self.threshold:
                 self._note("o")
                 if await self._turn_until_free() is motion.Outcome.STALLED:

@@ -1,0 +1,136 @@
+"""Clustering experiment: swarm-demo over many seeds, and the distribution of its results.
+
+Runs `swarm-demo` once per seed and strategy (lockstep, so loaded machines give the
+same answers), then prints per strategy: how many seeds ended in one cluster within the
+simulated-time limit, the median and quartiles of the time to one cluster and to 90 %,
+and, for the failures, how many cubes were left against the walls.
+
+    python benchmarks/clustering_experiment.py --seeds 10              # the issue's figure
+    python benchmarks/clustering_experiment.py --seeds 2 --timeout-sim 600   # a quick look
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+
+def run_one(strategy: str, seed: int, args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    report = out / f"{strategy}-{seed}.json"
+    cmd = [
+        sys.executable,
+        "-m",
+        "clustering.demo",
+        "--quiet",
+        "--strategy",
+        strategy,
+        "--seed",
+        str(seed),
+        "--robots",
+        str(args.robots),
+        "--cubes",
+        str(args.cubes),
+        "--arena",
+        args.arena,
+        "--timeout-sim",
+        str(args.timeout_sim),
+        "--report",
+        str(report),
+        "--snapshot",
+        str(out / f"{strategy}-{seed}.png"),
+    ]
+    started = time.monotonic()
+    subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
+    if not report.exists():
+        return {
+            "strategy": strategy,
+            "seed": seed,
+            "clustered": False,
+            "error": "no report",
+            "wall_time_s": time.monotonic() - started,
+        }
+    data: dict[str, Any] = json.loads(report.read_text())
+    return data
+
+
+def quartiles(values: list[float]) -> str:
+    if not values:
+        return "-"
+    if len(values) == 1:
+        return f"{values[0]:.0f}"
+    q1, q2, q3 = statistics.quantiles(values, n=4, method="inclusive")
+    return f"{q2:.0f} [{q1:.0f}, {q3:.0f}]"
+
+
+def summarise(strategy: str, runs: list[dict[str, Any]], limit: float) -> str:
+    ok = [r for r in runs if r.get("clustered")]
+    single = sorted(r["time_to_single_cluster_s"] for r in ok)
+    ninety = sorted(r["time_to_90pct_s"] for r in runs if r.get("time_to_90pct_s") is not None)
+    failed = [r for r in runs if not r.get("clustered")]
+    walls = (
+        ", ".join(
+            f"seed {r['seed']}: {r.get('cubes_against_walls', '?')} of {r.get('clusters', '?')} clusters"
+            for r in failed
+        )
+        or "-"
+    )
+    wall_s = sum(r.get("wall_time_s", 0.0) for r in runs)
+    return (
+        f"{strategy:<10} {len(ok):>2}/{len(runs):<2}  {quartiles(single):>18}  {quartiles(ninety):>18}"
+        f"  {wall_s / max(1, len(runs)):>7.0f}   failures (cubes against walls): {walls}"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--strategies", default="implicit", help="comma-separated (default implicit)")
+    p.add_argument("--seeds", type=int, default=10, help="seeds 1..N (default 10)")
+    p.add_argument("--first-seed", type=int, default=1)
+    p.add_argument("--robots", type=int, default=6)
+    p.add_argument("--cubes", type=int, default=30)
+    p.add_argument("--arena", default="2.0x2.0")
+    p.add_argument(
+        "--timeout-sim", type=float, default=3600.0, help="simulated seconds per run (default 3600)"
+    )
+    p.add_argument(
+        "--out", default=None, help="folder for reports and snapshots (default: a temporary one)"
+    )
+    args = p.parse_args(argv)
+    out = Path(args.out or tempfile.mkdtemp(prefix="swarm-experiment-"))
+    out.mkdir(parents=True, exist_ok=True)
+    results: dict[str, list[dict[str, Any]]] = {}
+    for strategy in args.strategies.split(","):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
+            r = run_one(strategy, seed, args, out)
+            results.setdefault(strategy, []).append(r)
+            print(
+                f"{strategy} seed {seed}: clustered={r.get('clustered')} "
+                f"t1={r.get('time_to_single_cluster_s')} t90={r.get('time_to_90pct_s')} "
+                f"largest={r.get('largest_cluster')}/{r.get('cubes')} clusters={r.get('clusters')} "
+                f"walls={r.get('cubes_against_walls')} wall={r.get('wall_time_s', 0):.0f}s",
+                flush=True,
+            )
+    (out / "summary.json").write_text(json.dumps(results, indent=1))
+    print(
+        f"\n{args.robots} robots, {args.cubes} cubes, {args.arena} m, lockstep, limit {args.timeout_sim:.0f} s simulated"
+    )
+    print(
+        f"{'strategy':<10} {'ok':>5}  {'t one cluster (s)':>18}  {'t 90% (s)':>18}  {'wall/run':>7}"
+    )
+    for strategy, runs in results.items():
+        print(summarise(strategy, runs, args.timeout_sim))
+    print(f"reports and snapshots: {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,146 @@
+"""Unit tests of the clustering pieces of thesis 6.1-6.2: cycle rule, 60 degree rule, frames."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from clustering.behavior import Behavior, Result, Status
+from clustering.cluster import ClusterPoint, angle_at_cube_deg
+from clustering.commander import Commander
+from clustering.explorer import crossing_cycle
+from clustering.implicit import transition
+from clustering.sir import SIR, Pose2
+from clustering.vision import default_tables
+from tests.helpers import RunningWorld
+from world.model import NoiseModel, Pose, Scenario
+
+
+@pytest.mark.parametrize(
+    "events, allowed",
+    [
+        (("c", "o", "c"), True),
+        (("c", "s", "o", "c"), True),
+        (("c", "o", "s", "c"), True),
+        (("c", "s", "o", "s", "c"), True),
+        (("s", "c", "o", "c"), True),
+        (("c", "c"), False),
+        (("c", "o", "o", "c"), False),
+        (("o", "c", "o"), False),  # not traced, as in the thesis (one redundant turn)
+        (("c", "s", "s", "c"), False),
+    ],
+)
+def test_explorer_cycle_rule(events: tuple[str, ...], allowed: bool) -> None:
+    assert crossing_cycle(events) is allowed
+
+
+def test_sixty_degree_rule_geometry() -> None:
+    robot = Pose2(0.0, 0.0, 0.0)
+    # Robot, cube and cluster point in a line: 0 degrees, push straight away.
+    assert angle_at_cube_deg(robot, (1.0, 0.0), (2.0, 0.0)) == pytest.approx(0.0, abs=1e-9)
+    # Cluster point behind the robot: 180 degrees, drive round the cube.
+    assert angle_at_cube_deg(robot, (1.0, 0.0), (-1.0, 0.0)) == pytest.approx(180.0)
+    # A right angle at the cube.
+    assert angle_at_cube_deg(robot, (1.0, 0.0), (1.0, 1.0)) == pytest.approx(90.0)
+    assert angle_at_cube_deg(robot, (1.0, 0.0), (2.0, 1.0)) < 60.0
+    assert angle_at_cube_deg(robot, (1.0, 0.0), (1.2, 1.0)) > 60.0
+
+
+def test_pose_transforms_round_trip() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(100):
+        pose = Pose2(*rng.uniform(-2, 2, 2), float(rng.uniform(-180, 180)))
+        gx, gy = rng.uniform(-2, 2, 2)
+        fx, ly = pose.to_local(gx, gy)
+        assert pose.to_global(fx, ly) == pytest.approx((gx, gy), abs=1e-9)
+        assert math.hypot(fx, ly) == pytest.approx(pose.distance(gx, gy))
+    ahead = Pose2(1.0, 1.0, 90.0)
+    assert ahead.bearing_deg(1.0, 2.0) == pytest.approx(0.0, abs=1e-9)
+    assert ahead.bearing_deg(0.0, 1.0) == pytest.approx(90.0)
+
+
+def test_behaviour_priority_is_avoid_push_explore() -> None:
+    for current in ("explore", "push", "avoid"):
+        for result in (Result.STALLED, Result.OBSTACLE, Result.ROBOT_FOUND):
+            assert transition(current, result) == "avoid"
+    assert transition("explore", Result.CUBE_FOUND) == "push"
+    for result in (Result.DONE, Result.CUBE_LOST, Result.GAVE_UP, Result.NEW_CLUSTER):
+        assert transition("push", result) == "explore"
+    assert transition("avoid", Result.DONE) == "explore"
+
+
+class _Scripted(Behavior):
+    def __init__(self, name: str, results: list[Result], log: list[str]) -> None:
+        self.name, self.results, self.log = name, results, log
+
+    async def run(self) -> Result:
+        self.log.append(self.name)
+        if not self.results:
+            raise _Finished
+        return self.results.pop(0)
+
+
+class _Finished(Exception):
+    pass
+
+
+class _Drive:
+    async def stop(self) -> None:
+        self.stopped = True
+
+
+class _Timer:
+    def now(self) -> float:
+        return 0.0
+
+
+class _Devices:
+    robot_id = 1
+
+    def __init__(self) -> None:
+        self.drive = _Drive()
+        self.timer = _Timer()
+
+
+async def test_commander_runs_one_behaviour_at_a_time_by_result_code() -> None:
+    log: list[str] = []
+    behaviours = {
+        "explore": _Scripted("explore", [Result.CUBE_FOUND, Result.STALLED], log),
+        "push": _Scripted("push", [Result.DONE], log),
+        "avoid": _Scripted("avoid", [], log),
+    }
+    devices = _Devices()
+    commander = Commander(devices, Status(1, "t"), behaviours, "explore", transition)  # type: ignore[arg-type]
+    with pytest.raises(_Finished):
+        await commander.run()
+    assert log == ["explore", "push", "explore", "avoid"]
+    assert devices.drive.stopped  # the motors stop whenever the Commander ends
+
+
+async def test_adopting_a_cluster_point_rebases_the_frame(world_factory, robot_factory) -> None:  # type: ignore[no-untyped-def]
+    scenario = Scenario(width=2.0, height=2.0, noise=NoiseModel.off(), cubes=(Pose(1.5, 1.5, 0.0),))
+    world: RunningWorld = await world_factory(scenario)
+    devices = await robot_factory(world, 3, pose=(0.5, 0.6, 0.3))
+    sir = SIR(devices, default_tables())
+    await sir.poll()
+    cluster = ClusterPoint()
+    # The true point (1.2, 1.0) in the arena, expressed in the robot's current own frame.
+    start = sir.pose
+    true_here = (0.5, 0.6, 0.3)
+    dx, dy = 1.2 - true_here[0], 1.0 - true_here[1]
+    c, s = (
+        math.cos(true_here[2] - math.radians(start.theta_deg)),
+        math.sin(true_here[2] - math.radians(start.theta_deg)),
+    )
+    local = (c * dx + s * dy, -s * dx + c * dy)  # arena offset turned into the own frame
+    gx, gy = start.x + local[0], start.y + local[1]
+    await cluster.adopt(devices, sir, gx, gy, 0.5, founded_at=devices.timer.now())
+    assert cluster.known and cluster.density == 0.5
+    pose = sir.pose
+    # The cluster point is now the origin, and it is where the point really is.
+    assert pose.distance(0.0, 0.0) == pytest.approx(math.hypot(dx, dy), abs=1e-6)
+    assert math.hypot(pose.x + local[0], pose.y + local[1]) == pytest.approx(0.0, abs=1e-6)
+    await cluster.shift(devices, sir, 0.2, 0.0)
+    assert sir.pose.x == pytest.approx(pose.x - 0.1, abs=1e-6)  # half-way to the centre of density
