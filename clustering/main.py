@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import hmac
 import logging
 import math
 import os
@@ -176,7 +177,13 @@ def program(
 def _on_ctl(sample: zenoh.Sample, token: str | None, shutdown: asyncio.Event) -> None:
     try:
         msg = loads(sample.payload.to_bytes(), 1024)
-        if get_str(msg, "op", choices=("shutdown",)) and token and get_str(msg, "token") == token:
+        given = get_str(msg, "token", max_len=256).encode("utf-8", "surrogatepass")
+        expected = (token or "").encode("utf-8", "surrogatepass")
+        if (
+            get_str(msg, "op", choices=("shutdown",))
+            and token
+            and hmac.compare_digest(given, expected)
+        ):
             shutdown.set()
         else:
             log.warning("ignored a control message without the right token")

@@ -70,10 +70,7 @@ async def list_robots(session: zenoh.Session, keys: Keys) -> list[dict[str, Any]
     done = loop.create_future()
     session.liveliness().get(
         f"{keys.root}/alive/*",
-        zenoh.handlers.Callback(
-            net.to_loop(loop, tokens.append),
-            lambda: loop.call_soon_threadsafe(done.set_result, None),
-        ),
+        net.to_loop(loop, tokens.append, lambda: done.set_result(None)),
     )
     await done
     try:

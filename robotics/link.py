@@ -75,13 +75,7 @@ class WorldLink:
             if not done.done():
                 done.set_result(None)
 
-        def on_drop() -> None:
-            with contextlib.suppress(RuntimeError):
-                loop.call_soon_threadsafe(finish)
-
-        self.session.liveliness().get(
-            key, zenoh.handlers.Callback(to_loop(loop, replies.append), on_drop), timeout=1.0
-        )
+        self.session.liveliness().get(key, to_loop(loop, replies.append, finish), timeout=1.0)
         await done
         return [r for r in replies if r.ok is not None]
 

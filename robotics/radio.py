@@ -189,7 +189,8 @@ class Radio:
             return
         self.stats["received"] += 1
         message = Message(sender, body, t_sent, key.split("/")[-3] == "all")
-        deliver_at = max(self.timer.now(), min(t_sent, self.timer.now())) + self.config.latency_s
+        now = self.timer.now()
+        deliver_at = max(now, min(t_sent, now) + self.config.latency_s)
         heapq.heappush(self._pending, (deliver_at, next(self._order), message))
         if self.config.latency_s > 0:
             self.timer.hold(deliver_at)

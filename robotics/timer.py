@@ -34,10 +34,10 @@ from world.protocol import dumps, get_float, get_int, get_str, loads
 
 log = logging.getLogger("swarm.robot")
 MAX_SETTLE_PASSES = 100_000
-RESOLUTION_S = 0.05
-"""Sleeps end on multiples of 50 ms of simulated time, as RoBIOS timers ran on fixed ticks.
+RESOLUTION_S = 0.1
+"""Sleeps end on multiples of 100 ms of simulated time, as RoBIOS timers ran on fixed ticks.
 
-Aligning every robot's wake-ups on one grid bounds the lockstep rounds to twenty per
+Aligning every robot's wake-ups on one grid bounds the lockstep rounds to ten per
 simulated second, however many robots and tasks there are."""
 
 
@@ -88,6 +88,10 @@ class Timer:
     # waiting -----------------------------------------------------------------------------------
     async def sleep(self, seconds: float) -> None:
         """Wait `seconds` of simulated time, ending on the next multiple of RESOLUTION_S."""
+        if not self.started.is_set():
+            # Before the world's first clock message `now()` is 0, not the world's time: a
+            # robot joining at t = 500 s would otherwise wake at once from its first sleep.
+            await self.started.wait()
         await self.sleep_until(self.now() + max(seconds, 1e-6))
 
     async def sleep_until(self, deadline: float) -> None:
@@ -172,8 +176,13 @@ class Timer:
         while True:
             await self._tick.wait()
             self._tick.clear()
-            if self.mode != "lockstep" or not self.link.registered.is_set():
+            if self.mode != "lockstep":
                 continue
+            if not self.link.registered.is_set():
+                # A tick can overtake the registration reply, and the world may already
+                # count on this robot in it: ack it once registered, or the round stalls
+                # until the straggler timeout.
+                await self.link.registered.wait()
             await self._settle(loop)
             if self.seq == self._acked_seq or not self.link.registered.is_set():
                 continue

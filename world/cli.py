@@ -18,6 +18,8 @@ from world.server import WorldConfig, WorldServer
 from world.sim import Simulation
 
 ADMIN_TOKEN_ENV = "SWARM_ADMIN_TOKEN"
+PARENT_ENV = "SWARM_PARENT_PID"
+"""Set by swarm-launch: the world stops when its launcher is gone, even after a kill -9."""
 
 
 def parse_size(text: str) -> tuple[float, float]:
@@ -204,10 +206,22 @@ async def serve(sim: Simulation, keys: Keys, session: object, config: WorldConfi
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, server.stop)
+    parent = os.environ.get(PARENT_ENV, "")
+    watcher = asyncio.create_task(_watch_parent(int(parent), server)) if parent.isdigit() else None
     try:
         await server.run()
     finally:
+        if watcher is not None:
+            watcher.cancel()
         server.close()
+
+
+async def _watch_parent(parent: int, server: WorldServer) -> None:
+    """Launched worlds end with their launcher, as launched robots do (robotics.runtime)."""
+    while os.getppid() == parent:
+        await asyncio.sleep(0.5)
+    logging.getLogger("swarm.world").warning("launcher %d is gone; stopping", parent)
+    server.stop()
 
 
 if __name__ == "__main__":

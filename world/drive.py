@@ -91,7 +91,11 @@ class VWController:
 
     def curve(self, distance: float, angle: float, speed: float) -> None:
         per_m = angle / distance if abs(distance) > SEGMENT_TOLERANCE else 0.0
-        self._start(Segment("curve", distance, abs(_clip(speed, self.model.max_speed_mps)), per_m))
+        speed = abs(_clip(speed, self.model.max_speed_mps))
+        if per_m:
+            # The turn rate is tied to the speed (w = v * per_m), so cap v where w would saturate.
+            speed = min(speed, self.model.max_omega_rps / abs(per_m))
+        self._start(Segment("curve", distance, speed, per_m))
 
     def stop(self) -> None:
         self.set_speed(0.0, 0.0)
@@ -99,7 +103,13 @@ class VWController:
     @property
     def done(self) -> bool:
         """True when no segment is running and the robot has come to rest."""
-        return self.segment is None and self.v_target == 0.0 and self.w_target == 0.0
+        return (
+            self.segment is None
+            and self.v_target == 0.0
+            and self.w_target == 0.0
+            and self.v_cmd == 0.0
+            and self.w_cmd == 0.0
+        )
 
     @property
     def remaining(self) -> float:
@@ -127,10 +137,18 @@ class VWController:
                 )
                 self.v_target, self.w_target = 0.0, w
             else:
-                v = sign * min(
-                    seg.speed, math.sqrt(2 * self.model.max_accel_mps2 * left), left / dt
-                )
+                # A curve keeps w = v * per_m at every step, ramps included, so the path is the
+                # arc; its acceleration is limited so that w also respects max_alpha.
+                per_m = abs(seg.omega_per_m)
+                accel = self.model.max_accel_mps2
+                if per_m:
+                    accel = min(accel, self.model.max_alpha_rps2 / per_m)
+                v = sign * min(seg.speed, math.sqrt(2 * accel * left), left / dt)
                 self.v_target, self.w_target = v, v * seg.omega_per_m
+                if seg.kind == "curve":
+                    self.v_cmd = _ramp(self.v_cmd, self.v_target, accel * dt)
+                    self.w_cmd = self.v_cmd * seg.omega_per_m
+                    return self.v_cmd, self.w_cmd
         self.v_cmd = _ramp(self.v_cmd, self.v_target, self.model.max_accel_mps2 * dt)
         self.w_cmd = _ramp(self.w_cmd, self.w_target, self.model.max_alpha_rps2 * dt)
         return self.v_cmd, self.w_cmd

@@ -72,7 +72,11 @@ def add_arguments(
 
 def options_from_args(args: Any) -> NetOptions:
     connect = tuple(args.connect) if args.connect else tuple(args._connect_default)
-    listen = tuple(args.listen) if args.listen else tuple(args._listen_default)
+    listen = (
+        tuple(args.listen)
+        if args.listen
+        else (() if args.zenoh_config else tuple(args._listen_default))
+    )
     if args.zenoh_config and not args.connect:
         connect = ()
     return NetOptions(connect=connect, listen=listen, config_file=args.zenoh_config, mode=args.mode)
@@ -106,15 +110,26 @@ def open_session(opts: NetOptions) -> zenoh.Session:
     return zenoh.open(make_config(opts))
 
 
-def to_loop(loop: asyncio.AbstractEventLoop, fn: Callable[[Any], None]) -> Callable[[Any], None]:
-    """A Zenoh callback that only schedules `fn(sample)` on the event loop."""
+def to_loop(
+    loop: asyncio.AbstractEventLoop,
+    fn: Callable[[Any], None],
+    drop: Callable[[], None] | None = None,
+) -> zenoh.handlers.Callback[Any]:
+    """A Zenoh handler that only schedules `fn(sample)` (and `drop()`) on the event loop.
 
-    def callback(item: Any) -> None:
+    It runs directly on Zenoh's network thread (`indirect=False`): scheduling never blocks
+    Zenoh, and no Python thread is started for it.  The default, indirect callbacks, starts
+    one thread per handler, which for a handler per query costs a thread start on every
+    sensor read and, under load, has been seen to block the event loop in `Thread.start`.
+    """
+
+    def schedule(call: Callable[..., None], *args: Any) -> None:
         # The loop may have closed while Zenoh was shutting down.
         with contextlib.suppress(RuntimeError):
-            loop.call_soon_threadsafe(fn, item)
+            loop.call_soon_threadsafe(call, *args)
 
-    return callback
+    on_drop = None if drop is None else (lambda: schedule(drop))
+    return zenoh.handlers.Callback(lambda item: schedule(fn, item), on_drop, indirect=False)
 
 
 async def query(
@@ -133,13 +148,9 @@ async def query(
         if not finished.done():
             finished.set_result(None)
 
-    def on_drop() -> None:
-        with contextlib.suppress(RuntimeError):
-            loop.call_soon_threadsafe(finish)
-
     session.get(
         key,
-        zenoh.handlers.Callback(to_loop(loop, replies.append), on_drop),
+        to_loop(loop, replies.append, finish),
         payload=payload,
         timeout=timeout,
         attachment=attachment,

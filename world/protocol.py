@@ -137,7 +137,9 @@ def parse_robot_id(raw: Any) -> int:
         value = int(raw)
     except (TypeError, ValueError) as exc:
         raise PayloadError(f"robot id must be an integer, not {raw!r}") from exc
-    if isinstance(raw, float) or not 0 <= value <= MAX_ROBOT_ID or str(value) != str(raw).strip():
+    # Only the canonical decimal spelling: " 1", "01" or "１" must not alias robot 1
+    # (a look-alike liveliness key could otherwise kill or impersonate it).
+    if isinstance(raw, float) or not 0 <= value <= MAX_ROBOT_ID or str(value) != str(raw):
         raise PayloadError(f"robot id must be an integer in 0..{MAX_ROBOT_ID}, not {raw!r}")
     return value
 
@@ -157,7 +159,9 @@ def loads(payload: bytes, limit: int = MAX_COMMAND_BYTES) -> dict[str, Any]:
         raise PayloadError(f"payload of {len(payload)} bytes exceeds the limit of {limit}")
     try:
         obj = json.loads(payload.decode("utf-8"), parse_constant=_reject_constant)
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+    except (ValueError, RecursionError) as exc:
+        # ValueError covers UnicodeDecodeError, JSONDecodeError and integers of more than
+        # sys.get_int_max_str_digits() digits (possible within MAX_ADMIN_BYTES).
         raise PayloadError(f"payload is not UTF-8 JSON: {exc}") from exc
     if not isinstance(obj, dict):
         raise PayloadError(f"payload must be a JSON object, not {type(obj).__name__}")
@@ -180,7 +184,10 @@ def get_float(
     value = obj[name]
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise PayloadError(f"field {name!r} must be a number, not {type(value).__name__}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # a JSON integer beyond the float range, e.g. 10**400
+        raise PayloadError(f"field {name!r} must be finite") from None
     if not math.isfinite(value):
         raise PayloadError(f"field {name!r} must be finite")
     if not lo <= value <= hi:

@@ -193,8 +193,8 @@ class WorldServer:
                 )
         else:
             await asyncio.sleep(self.sim.dt / self.speed)
-        if self._stop.is_set():
-            return
+        if self._stop.is_set() or not self._unpaused.is_set():
+            return  # a pause ends the round without advancing: no robot sees time move mid-tick
         if not self._expected:
             self._advance(1)  # an empty world keeps realtime pace, one step per dt / speed
             return
@@ -345,7 +345,7 @@ class WorldServer:
     def _authorise(self, robot_id: int, msg: dict[str, Any]) -> None:
         rec = self.sim.record(robot_id)
         secret = get_str(msg, "secret", max_len=128)
-        if not hmac.compare_digest(secret, rec.secret):
+        if not _same_secret(secret, rec.secret):
             raise AuthError(f"wrong secret for robot {robot_id}")
         bucket = self._rate.setdefault(
             robot_id, TokenBucket(QUERY_RATE_PER_ROBOT, QUERY_RATE_PER_ROBOT)
@@ -379,7 +379,7 @@ class WorldServer:
             raise AuthError(f"robot {rid} has no liveliness token at {self.keys.alive(rid)}")
         rec = self.sim.robots.get(rid)
         if rec is not None:
-            owner = bool(secret) and hmac.compare_digest(secret, rec.secret)
+            owner = bool(secret) and _same_secret(secret, rec.secret)
             if rec.status == ALIVE and not owner:
                 raise AuthError(f"robot id {rid} is live in another process")
             if not owner:
@@ -484,7 +484,7 @@ class WorldServer:
             rid = protocol.robot_id_from_key(str(sample.key_expr), "robot")
             msg = loads(sample.payload.to_bytes())
             rec = self.sim.record(rid)
-            if not hmac.compare_digest(get_str(msg, "secret", max_len=128), rec.secret):
+            if not _same_secret(get_str(msg, "secret", max_len=128), rec.secret):
                 raise AuthError(f"wrong secret in ack of robot {rid}")
             seq = protocol.get_int(msg, "seq", lo=0, hi=2**62)
             nxt = msg.get("next_t")
@@ -570,7 +570,7 @@ class WorldServer:
         if op == "status":
             return self.status()
         token = get_str(msg, "token", max_len=256, default="")
-        if not hmac.compare_digest(token, self.config.admin_token):
+        if not _same_secret(token, self.config.admin_token):
             raise AuthError("admin operations need the world's admin token")
         sim = self.sim
         if op == "reset":
@@ -584,11 +584,16 @@ class WorldServer:
             poses = msg.get("poses")
             if not isinstance(poses, list) or len(poses) > 1000:
                 raise PayloadError("add_cubes needs 'poses': a list of at most 1000 [x, y, theta]")
-            for i in range(len(poses)):
-                x, y, th = get_pose({"p": poses[i]}, "p", bound=100.0)
-                if not (0 < x < sim.scenario.width and 0 < y < sim.scenario.height):
-                    raise PayloadError(f"cube pose {poses[i]} is outside the arena")
-                sim.arena.add_cube(Pose(x, y, th))
+            new = [Pose(*get_pose({"p": p}, "p", bound=100.0)) for p in poses]
+            outside = [
+                p
+                for p in new
+                if not (0 < p.x < sim.scenario.width and 0 < p.y < sim.scenario.height)
+            ]
+            if outside:  # validated before anything is added: a bad request changes nothing
+                raise PayloadError(f"cube pose {outside[0].as_list()} is outside the arena")
+            for pose in new:
+                sim.arena.add_cube(pose)
         elif op == "remove_cubes":
             indices = msg.get("indices")
             if not isinstance(indices, list) or not all(
@@ -635,6 +640,14 @@ class WorldServer:
             ],
             "rejected_total": self.rejections.total,
         }
+
+
+def _same_secret(given: str, expected: str) -> bool:
+    """Constant-time comparison that never raises: `hmac.compare_digest` refuses str with
+    non-ASCII characters, and a payload may carry any (even lone surrogates)."""
+    return hmac.compare_digest(
+        given.encode("utf-8", "surrogatepass"), expected.encode("utf-8", "surrogatepass")
+    )
 
 
 def secret_for_takeover() -> str:

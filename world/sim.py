@@ -238,7 +238,7 @@ class Simulation:
             robots.append(
                 {
                     "id": rid,
-                    "pose": [p.x, p.y, p.theta],
+                    "pose": [p.x, p.y, math.atan2(math.sin(p.theta), math.cos(p.theta))],
                     "status": rec.status,
                     "odometry": [o.x, o.y, o.theta],
                     "hue": rec.hue,
