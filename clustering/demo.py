@@ -72,6 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SIM_SECONDS",
         help="also write FILE-<t>.png snapshots this often (needs --snapshot)",
     )
+    p.add_argument(
+        "--scenario", metavar="FILE", help="a scenario file instead of --arena and --cubes"
+    )
     p.add_argument("--no-noise", action="store_true", help="switch sensor and encoder noise off")
     p.add_argument("--quiet", action="store_true", help="do not echo the processes' logs")
     p.add_argument(
@@ -124,6 +127,7 @@ async def run(args: argparse.Namespace) -> int:
         "--log-level",
         "WARNING",
         *(["--no-noise"] if args.no_noise else []),
+        *(["--scenario", args.scenario] if args.scenario else []),
         *args.world_arg,
     ]
     progress = Progress()
