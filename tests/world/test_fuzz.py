@@ -1,0 +1,379 @@
+"""Garbage on every key the world listens to; afterwards the world must still be alive and right.
+
+One world serves the whole module: it runs on an event loop in a background thread, and the
+(synchronous) Hypothesis test hands each example's async work to that loop.  The world must
+turn every bad input into an error reply or a counted rejection, never into an unexpected
+exception, and its clock, its robots and its admin interface must keep working.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import math
+import threading
+from collections.abc import Coroutine, Iterator
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+import pytest
+import zenoh
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
+
+from tests import helpers
+from tests.helpers import ADMIN_TOKEN, WAIT_S, RobotClient, RunningWorld, Watch
+from world import net, scenario
+from world.model import NoiseModel
+from world.protocol import ADMIN_OPS, MAX_ADMIN_BYTES, MAX_COMMAND_BYTES, SENSORS
+from world.sim import ALIVE
+
+T = TypeVar("T")
+BYSTANDER, VICTIM, NEWCOMER = 1, 2, 77
+"""The bystander's secret never reaches the fuzzer; the victim's does, with garbage fields."""
+LISTENERS = ("register", "drive", "sensor", "admin", "ack", "liveliness")
+
+
+class Sentinel(str):
+    """Stands for a credential the strategies cannot know; replaced when the message is sent."""
+
+
+VALID_SECRET, VALID_TOKEN = Sentinel("<victim secret>"), Sentinel("<admin token>")
+
+
+# the background world -----------------------------------------------------------------------
+class LoopThread:
+    """An event loop running forever in a daemon thread."""
+
+    def __init__(self) -> None:
+        self.loop = asyncio.new_event_loop()
+        self.errors: list[dict[str, Any]] = []
+        self.loop.set_exception_handler(lambda loop, ctx: self.errors.append(ctx))
+        self.thread = threading.Thread(target=self.loop.run_forever, name="fuzz-world", daemon=True)
+        self.thread.start()
+
+    def run(self, coro: Coroutine[Any, Any, T], timeout: float = WAIT_S) -> T:
+        return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout)
+
+    def close(self) -> None:
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self.thread.join(WAIT_S)
+        self.loop.close()
+
+
+class ErrorLog(logging.Handler):
+    """Records ERROR logs of the world: `log.exception` marks an input it did not expect."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.ERROR)
+        self.records: list[logging.LogRecord] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.records.append(record)
+
+
+@dataclass
+class Env:
+    bg: LoopThread
+    world: RunningWorld
+    fuzzer: zenoh.Session
+    bystander: RobotClient
+    victim: RobotClient
+    errors: ErrorLog
+    baseline: int
+    sent: dict[str, int] = field(default_factory=dict)
+
+
+@pytest.fixture(scope="module")
+def env() -> Iterator[Env]:
+    bg = LoopThread()
+    errors = ErrorLog()
+    logging.getLogger("swarm.world").addHandler(errors)
+
+    async def setup() -> Env:
+        scen = scenario.generate(cubes=5, seed=2, noise=NoiseModel.off())
+        # A short straggler timeout: the fuzzer may legitimately register bodies it never acks.
+        world = await helpers.start_world(helpers.free_port(), scen, straggler_timeout=0.2)
+        fuzzer = world.client()
+        bystander = RobotClient(world.client(), world.keys, BYSTANDER).start()
+        victim = RobotClient(world.client(), world.keys, VICTIM).start()
+        await bystander.register(pose=[0.3, 0.3, 0.0])
+        await victim.register(pose=[1.7, 1.7, 0.0])
+        return Env(bg, world, fuzzer, bystander, victim, errors, world.server.rejections.total)
+
+    e = bg.run(setup())
+    yield e
+
+    async def teardown() -> None:
+        e.bystander.close()
+        e.victim.close()
+        await e.world.stop()
+
+    bg.run(teardown())
+    bg.close()
+    logging.getLogger("swarm.world").removeHandler(errors)
+
+
+# strategies ---------------------------------------------------------------------------------
+CHUNK_CHARS = st.sampled_from(list("abcXYZ0123456789 -+._~é１٣\u200b"))
+ids = st.one_of(
+    st.sampled_from([BYSTANDER, VICTIM, str(BYSTANDER), str(VICTIM)]),  # bodies that exist
+    st.integers(-5, 12_000),
+    st.sampled_from(
+        ["abc", "1.5", "01", " 1", "1 ", "+1", "-0", "0x1", "1e3", "１", "٣", "true", "null"]
+    ),
+    st.sampled_from(["NaN", "inf", "9" * 30, "é", "2_0", "\u200b1", "1\u200b"]),
+    st.text(CHUNK_CHARS, min_size=1, max_size=10),
+)
+leaves = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(),
+    st.integers(min_value=10**300, max_value=10**400),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=12),
+    st.sampled_from(["NaN", "Infinity", "-inf", "1e400", "é", "\ud800", "\x00", "A" * 300]),
+)
+junk = st.recursive(
+    leaves,
+    lambda kids: (
+        st.lists(kids, max_size=4) | st.dictionaries(st.text(max_size=6), kids, max_size=4)
+    ),
+    max_leaves=12,
+)
+numbers = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(-(10**400), 10**400),
+    st.sampled_from([0, -1, 1e3, 1e4, -1e309, 10**400]),
+    junk,
+)
+secrets_ = st.one_of(st.sampled_from([VALID_SECRET, "", "0" * 32, "é" * 40, "\ud800"]), junk)
+fields = st.fixed_dictionaries(
+    {},
+    optional={
+        "secret": secrets_,
+        "token": st.one_of(st.sampled_from([VALID_TOKEN, "", "wrong", "é"]), junk),
+        "cmd": st.one_of(
+            st.sampled_from(["speed", "straight", "turn", "curve", "stop", "state", "set_pose"]),
+            junk,
+        ),
+        "pose": st.one_of(st.lists(numbers, max_size=4), junk),
+        "poses": st.lists(st.one_of(st.lists(numbers, min_size=3, max_size=3), junk), max_size=3),
+        "indices": st.one_of(st.lists(st.one_of(st.integers(-3, 40), junk), max_size=3), junk),
+        "speed": numbers,
+        "v": numbers,
+        "w": numbers,
+        "distance": numbers,
+        "angle": numbers,
+        "seq": st.one_of(st.integers(-(2**70), 2**70), junk),
+        "next_t": numbers,
+        "seed": numbers,
+        "path": junk,
+    },
+).flatmap(
+    lambda d: st.dictionaries(st.text(max_size=8), junk, max_size=3).map(lambda x: {**x, **d})
+)
+
+
+def big(limit: int) -> bytes:
+    return b'{"secret":"' + b"x" * (limit + 1) + b'"}'
+
+
+raw_payloads = st.one_of(
+    st.binary(max_size=64),
+    st.binary(max_size=32).map(lambda b: b"\xff\xfe" + b),  # never UTF-8
+    st.sampled_from(
+        [
+            b"",
+            b"{",
+            b"[]",
+            b'"str"',
+            b"NaN",
+            b'{"secret": NaN}',
+            b'{"secret": "\xff\xfe"}',
+            b'{"v": Infinity, "w": -Infinity}',
+            b'{"next_t": 1e400}',
+            b'{"seq": ' + b"9" * 4000 + b"}",
+            b'{"seed": ' + b"1" * 5000 + b', "token": "x"}',
+            b'{"next_t": 1' + b"0" * 400 + b', "secret": "x", "seq": 1}',
+            b"[" * 2000 + b"]" * 2000,
+            b'{"a":' * 1300 + b"1" + b"}" * 1300,
+            b"[" * 200_000,
+            big(MAX_COMMAND_BYTES),
+            big(MAX_ADMIN_BYTES),
+        ]
+    ),
+)
+payloads = st.one_of(
+    st.tuples(st.just("json"), fields, st.booleans()),
+    st.tuples(st.just("json"), junk, st.booleans()),
+    st.tuples(st.just("raw"), raw_payloads, st.just(False)),
+    st.tuples(st.just("none"), st.none(), st.just(False)),
+)
+sensor_names = st.one_of(st.sampled_from(SENSORS), st.text(CHUNK_CHARS, min_size=1, max_size=8))
+admin_ops = st.one_of(st.sampled_from(ADMIN_OPS), st.text(CHUNK_CHARS, min_size=1, max_size=8))
+targets = st.one_of(
+    st.tuples(st.sampled_from(["register", "drive", "ack", "token"]), ids, st.none()),
+    st.tuples(st.just("sensor"), ids, sensor_names),
+    st.tuples(st.just("admin"), st.none(), admin_ops),
+)
+messages = st.tuples(targets, payloads)
+
+
+# sending ------------------------------------------------------------------------------------
+def resolve(obj: Any, env: Env) -> Any:
+    if obj is VALID_SECRET:
+        return env.victim.secret
+    if obj is VALID_TOKEN:
+        return ADMIN_TOKEN
+    if isinstance(obj, dict):
+        return {k: resolve(v, env) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [resolve(v, env) for v in obj]
+    return obj
+
+
+def encode(spec: tuple[str, Any, bool], env: Env) -> bytes | None:
+    kind, body, ascii_only = spec
+    if kind == "none":
+        return None
+    if kind == "raw":
+        return bytes(body)
+    text = json.dumps(resolve(body, env), allow_nan=True, ensure_ascii=ascii_only)
+    return text.encode("utf-8", "surrogatepass")  # lone surrogates make invalid UTF-8
+
+
+def key_for(env: Env, kind: str, rid: Any, name: str | None) -> str:
+    k = env.world.keys
+    if kind == "admin":
+        return k.admin(str(name))
+    if kind == "sensor":
+        return k.sensor(rid, str(name))
+    return {"register": k.register, "drive": k.drive, "ack": k.ack, "token": k.alive}[kind](rid)
+
+
+def is_safe_admin(op: str, payload: Any) -> bool:
+    """Keep operator-only work bounded: with the real token, no reset (it may try to place
+    2000 cubes, seconds of work), no checkpoint or snapshot files, no pause."""
+    if not isinstance(payload, dict) or payload.get("token") is not VALID_TOKEN:
+        return True
+    return op in ("status", "speed", "add_cubes", "remove_cubes", "resume")
+
+
+async def throw(env: Env, batch: list[Any]) -> None:
+    tokens = []
+    for (kind, rid, name), spec in batch:
+        if kind == "admin" and not is_safe_admin(str(name), spec[1]):
+            continue
+        try:
+            key = key_for(env, kind, rid, name)
+            payload = encode(spec, env)
+            if kind == "token":
+                tokens.append(env.fuzzer.liveliness().declare_token(key))
+            elif kind == "ack":
+                env.fuzzer.put(key, payload or b"")
+            else:
+                replies = await net.query(env.fuzzer, key, payload, timeout=10.0)
+                # Every listener answers every query, even garbage, exactly once.
+                assert len(replies) == 1, (key, payload and payload[:100], replies)
+        except zenoh.ZError:
+            continue  # not a valid key expression on the client side: nothing was sent
+        env.sent[kind] = env.sent.get(kind, 0) + 1
+    await asyncio.sleep(0)
+    for token in tokens:
+        token.undeclare()
+
+
+async def answers_status(env: Env) -> dict[str, Any]:
+    assert not env.world.task.done(), "the world loop has ended"
+    return await env.world.admin(env.fuzzer, "status", token=None)
+
+
+# the test -----------------------------------------------------------------------------------
+def _json(body: Any) -> tuple[str, Any, bool]:
+    return ("json", body, True)
+
+
+REGRESSIONS: list[list[Any]] = [
+    # A look-alike key for a live robot: its token must not count as robot 2's.
+    [(("token", " 2", None), _json({})), (("token", "02", None), _json({}))],
+    # Non-ASCII secrets and tokens (hmac.compare_digest raises TypeError on such str).
+    [(("drive", VICTIM, None), _json({"secret": "é" * 40, "cmd": "stop"}))],
+    [(("sensor", BYSTANDER, "psd"), _json({"secret": "\ud800"}))],
+    [(("sensor", BYSTANDER, "psd"), ("json", {"secret": "\ud800"}, False))],  # bad UTF-8
+    [(("ack", VICTIM, None), _json({"secret": "é", "seq": 1}))],
+    [(("admin", None, "pause"), _json({"token": "é"}))],
+    # Integers beyond the float range (float() raises OverflowError).
+    [(("drive", VICTIM, None), _json({"secret": VALID_SECRET, "cmd": "speed", "v": 10**400}))],
+    [(("ack", VICTIM, None), _json({"secret": VALID_SECRET, "seq": 1, "next_t": 10**400}))],
+    [(("register", 5, None), _json({"pose": [10**400, 1, 1]}))],
+    # More digits than int() converts (ValueError), possible within the admin limit.
+    [(("admin", None, "status"), ("raw", b'{"a": ' + b"1" * 5000 + b"}", False))],
+    # Bare NaN / Infinity tokens and their string spellings.
+    [(("drive", VICTIM, None), ("raw", b'{"secret": "x", "cmd": "speed", "v": NaN}', False))],
+    [(("drive", VICTIM, None), _json({"secret": VALID_SECRET, "cmd": "speed", "v": "NaN"}))],
+    [(("admin", None, "speed"), _json({"token": VALID_TOKEN, "speed": float("inf")}))],
+]
+
+
+def test_garbage_on_every_key_leaves_the_world_alive_and_correct(env: Env) -> None:
+    @settings(
+        max_examples=150,
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    )
+    @given(batch=st.lists(messages, min_size=1, max_size=4))
+    def one_batch(batch: list[Any]) -> None:
+        env.bg.run(throw(env, batch))
+        env.bg.run(answers_status(env))  # also lets the world handle the acks sent before
+        assert not env.bg.errors, f"an exception escaped into the world's loop: {env.bg.errors}"
+        unexpected = [r.getMessage() for r in env.errors.records]
+        assert not unexpected, f"the world met input it did not expect: {unexpected}"
+
+    for regression in REGRESSIONS:
+        one_batch = example(batch=regression)(one_batch)
+
+    one_batch()
+    assert set(env.sent) == {"register", "drive", "sensor", "admin", "ack", "token"}
+    env.bg.run(still_correct(env))
+    assert not env.bg.errors, f"exceptions escaped into the world's loop: {env.bg.errors[:3]}"
+    unexpected = [r.getMessage() for r in env.errors.records]
+    assert not unexpected, f"the world met input it did not expect: {unexpected[:5]}"
+
+
+async def still_correct(env: Env) -> None:
+    world, c = env.world, env.fuzzer
+    status = await answers_status(env)
+    assert status["rejected_total"] > env.baseline
+    # Undo what operator-level garbage may have changed.
+    await world.admin(c, "resume")
+    await world.admin(c, "speed", speed=1.0)
+    await world.admin(c, "remove_cubes", indices=list(range(status["cubes"])))
+
+    metrics = Watch(c, world.keys.metrics)
+    m = await metrics.wait_for(lambda m: m["rejected_total"] >= status["rejected_total"])
+    for listener in LISTENERS:
+        assert m["rejected"].get(listener, 0) > 0, (listener, m["rejected"])
+
+    # The robots the fuzzer could not authenticate as are untouched and still obey.
+    bystander = world.sim.record(BYSTANDER)
+    assert bystander.status == ALIVE and bystander.secret == env.bystander.secret
+    assert (await env.bystander.drive("stop"))["v"] == 0.0
+    assert world.sim.record(VICTIM).status == ALIVE
+
+    # A newcomer registers where the world finds room, its clock advances in lockstep and it
+    # obeys.  It turns on the spot: whatever bodies the fuzzer left around cannot block that.
+    await env.victim.drive("stop")
+    async with RobotClient(world.client(), world.keys, NEWCOMER) as robot:
+        await robot.register()
+        t0 = world.sim.t
+        await robot.wait_clock(lambda clock: clock["t"] > t0 + 1.0)
+        start = world.sim.arena.robot_pose(NEWCOMER).theta
+        await robot.drive("turn", angle=math.pi / 2, speed=2.0)
+        done = await robot.wait_done()
+        assert done["pose"][2] == pytest.approx(math.pi / 2, abs=math.radians(1.0))
+        turned = world.sim.arena.robot_pose(NEWCOMER).theta - start
+        assert math.degrees(math.remainder(turned, math.tau)) == pytest.approx(90.0, abs=1.0)

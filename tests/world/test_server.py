@@ -1,0 +1,417 @@
+"""The world server over Zenoh on loopback: registration, drive, trust, admin, lockstep,
+checkpoint and resume.  Every world runs in-process, on the test's event loop."""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Awaitable, Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.helpers import (
+    ADMIN_TOKEN,
+    ReplyError,
+    RobotClient,
+    RunningWorld,
+    Watch,
+    ask_json,
+    assert_steady,
+    wait_until,
+)
+from world import checkpoint
+from world.model import NoiseModel, Scenario
+from world.protocol import dumps
+from world.sim import ALIVE, INERT
+
+WorldFactory = Callable[..., Awaitable[RunningWorld]]
+EMPTY = Scenario(noise=NoiseModel.off())
+"""A 2 x 2 m arena without cubes, so nothing gets in a test robot's way."""
+
+
+def robot_in(truth: dict[str, Any], robot_id: int) -> dict[str, Any] | None:
+    return next((r for r in truth["robots"] if r["id"] == robot_id), None)
+
+
+async def test_registered_body_appears_in_truth(world: RunningWorld) -> None:
+    c = world.client()
+    truth, events = Watch(c, world.keys.truth), Watch(c, world.keys.events)
+    async with RobotClient(c, world.keys, 3) as robot:
+        reply = await robot.register(pose=[0.5, 0.6, 0.25])
+        assert reply["ok"] and reply["id"] == 3 and len(reply["secret"]) >= 16
+        assert reply["mode"] == "lockstep"
+        msg = await truth.wait_for(lambda m: robot_in(m, 3) is not None)
+        body = robot_in(msg, 3)
+        assert body is not None and body["status"] == ALIVE
+        assert body["pose"] == pytest.approx([0.5, 0.6, 0.25], abs=1e-6)
+        await events.wait_for(lambda e: e["event"] == "robot_joined" and e.get("id") == 3)
+        status = await world.admin(c, "status", token=None)
+        assert {"id": 3, "status": ALIVE, "token": True} in status["robots"]
+
+
+async def test_drive_straight_in_lockstep_moves_the_body_within_1cm(
+    world_factory: WorldFactory,
+) -> None:
+    world = await world_factory(EMPTY)
+    c = world.client()
+    truth = Watch(c, world.keys.truth)
+    async with RobotClient(c, world.keys, 1) as robot:
+        await robot.register(pose=[1.0, 1.0, 0.0])
+        state = await robot.drive("straight", distance=0.5, speed=0.3)
+        assert not state["done"] and state["remaining"] == pytest.approx(0.5)
+        done = await robot.wait_done()
+        assert robot.acked > 0, "the world advanced through lockstep rounds"
+        msg = await truth.wait_for(lambda m: m["t"] > done["t"])
+        body = robot_in(msg, 1)
+        assert body is not None
+        x, y, theta = body["pose"]
+        assert math.hypot(x - 1.5, y - 1.0) < 0.01
+        assert abs(theta) < math.radians(0.5)
+        odo = await robot.sensor("odometry")
+        assert odo["x"] == pytest.approx(0.5, abs=0.01) and odo["y"] == pytest.approx(0, abs=0.01)
+        # The remaining sensors answer with well-formed values.
+        psd = await robot.sensor("psd")
+        assert psd["front"] == pytest.approx(2.0 - 1.5 - 0.06, abs=0.01)
+        assert not (await robot.sensor("stall"))["stalled"]
+        assert (await robot.sensor("compass"))["heading"] == pytest.approx(0.0, abs=0.01)
+        state = await robot.sensor("state")
+        assert state["done"] and set(state["psd"]) == {"front", "left", "right"}
+        frame = await robot.camera()
+        assert frame.shape == (60, 80, 3)
+
+
+async def test_wrong_secret_is_refused(world_factory: WorldFactory) -> None:
+    world = await world_factory(EMPTY)
+    c = world.client()
+    async with RobotClient(c, world.keys, 1) as robot:
+        await robot.register(pose=[0.5, 1.0, 0.0])
+        rejected = world.server.rejections.total
+        wrong = {"secret": "0" * 32}
+        with pytest.raises(ReplyError) as err:
+            await ask_json(c, world.keys.drive(1), {**wrong, "cmd": "speed", "v": 0.3, "w": 0.0})
+        assert err.value.error == "AuthError"
+        for name in ("psd", "camera", "odometry", "state"):
+            with pytest.raises(ReplyError, match="AuthError"):
+                await ask_json(c, world.keys.sensor(1, name), wrong)
+        with pytest.raises(ReplyError, match="PayloadError"):
+            await ask_json(c, world.keys.drive(1), {"cmd": "stop"})  # no secret at all
+        with pytest.raises(ReplyError, match="UnknownRobotError"):
+            await ask_json(c, world.keys.drive(2), {**wrong, "cmd": "stop"})  # no such body
+        # A forged ack is counted as a rejection and does not stand in for the robot.
+        c.put(world.keys.ack(1), dumps({**wrong, "seq": world.server.seq}))
+        await wait_until(lambda: world.server.rejections.total >= rejected + 8)
+        assert world.server.rejections.counts["ack"] == 1
+        state = await robot.drive("state")
+        assert state["v"] == 0.0 and state["pose"] == [0.0, 0.0, 0.0]
+        assert world.sim.arena.robot_pose(1).x == pytest.approx(0.5, abs=1e-9)
+
+
+async def test_second_registration_of_a_live_id_without_the_secret_is_refused(
+    world: RunningWorld,
+) -> None:
+    owner_session, intruder_session = world.client(), world.client()
+    async with (
+        RobotClient(owner_session, world.keys, 2) as owner,
+        RobotClient(intruder_session, world.keys, 2) as intruder,
+    ):
+        first = await owner.register()
+        for secret in (None, "", "not-the-secret"):
+            with pytest.raises(ReplyError, match="live in another process"):
+                await intruder.register(secret=secret, retry=False)
+        assert intruder.secret is None
+        assert (await owner.drive("state"))["done"]
+        assert world.sim.record(2).secret == first["secret"]
+
+
+async def test_registration_needs_a_liveliness_token(world: RunningWorld) -> None:
+    c = world.client()
+    await world.admin(c, "status", token=None)  # the world's queryables are known here
+    with pytest.raises(ReplyError, match="no liveliness token"):
+        await ask_json(c, world.keys.register(7), {})
+    assert 7 not in world.sim.robots
+
+
+async def test_a_look_alike_key_does_not_alias_a_live_robot(world: RunningWorld) -> None:
+    """int() reads " 1" or "01" as 1; the world must not take such keys for robot 1."""
+    c, evil = world.client(), world.client()
+    async with RobotClient(c, world.keys, 1) as robot:
+        await robot.register()
+        rejected = world.server.rejections.counts["liveliness"]
+        for alias in (" 1", "1 ", "01", "+1", "\uff11"):
+            token = evil.liveliness().declare_token(world.keys.alive(alias))
+            token.undeclare()  # a DELETE for "robot 1" if the alias were taken for it
+            with pytest.raises(ReplyError, match="PayloadError"):
+                await ask_json(evil, world.keys.register(alias), {})
+            with pytest.raises(ReplyError, match="PayloadError"):
+                await ask_json(evil, world.keys.sensor(alias, "psd"), {"secret": "x"})
+        await wait_until(lambda: world.server.rejections.counts["liveliness"] >= rejected + 10)
+        assert world.sim.record(1).status == ALIVE
+        assert (await robot.drive("state"))["done"]
+
+
+@pytest.mark.parametrize(
+    ("key", "payload", "error"),
+    [
+        ("drive", {"secret": "\u00e9" * 32, "cmd": "stop"}, "AuthError"),
+        ("sensor", {"secret": "\ud800"}, "AuthError"),
+        ("admin", {"token": "\u00e9"}, "AuthError"),
+        ("drive", {"secret": "OWN", "cmd": "speed", "v": 10**400, "w": 0}, "PayloadError"),
+        ("drive", {"secret": "OWN", "cmd": "speed", "v": "NaN", "w": 0}, "PayloadError"),
+        ("drive", b'{"secret": "x", "cmd": "speed", "v": NaN, "w": 0}', "PayloadError"),
+        ("admin", b'{"token": "x", "seed": ' + b"1" * 5000 + b"}", "PayloadError"),
+        ("sensor", b"\xff\xfe{}", "PayloadError"),
+    ],
+)
+async def test_malformed_input_is_an_error_reply_not_an_internal_error(
+    world: RunningWorld,
+    caplog: pytest.LogCaptureFixture,
+    key: str,
+    payload: dict[str, Any] | bytes,
+    error: str,
+) -> None:
+    c = world.client()
+    async with RobotClient(c, world.keys, 1) as robot:
+        await robot.register()
+        if isinstance(payload, dict) and payload.get("secret") == "OWN":
+            payload = {**payload, "secret": robot.secret}
+        target = {
+            "drive": world.keys.drive(1),
+            "sensor": world.keys.sensor(1, "odometry"),
+            "admin": world.keys.admin("reset"),
+        }[key]
+        rejected = world.server.rejections.total
+        with pytest.raises(ReplyError) as err:
+            await ask_json(c, target, payload)
+        assert err.value.error == error, err.value.message
+        assert world.server.rejections.total == rejected + 1
+        # An ack carrying the same garbage is counted too, and nothing escapes into the loop.
+        ack = dumps({"secret": "\u00e9", "seq": 1}) if key != "drive" else b'{"next_t": 1e400}'
+        c.put(world.keys.ack(1), ack)
+        await wait_until(lambda: world.server.rejections.counts["ack"] >= 1)
+    assert not [r for r in caplog.records if r.levelno >= logging.ERROR]
+
+
+ADMIN_OPS_WITH_ARGS: list[tuple[str, dict[str, Any]]] = [
+    ("pause", {}),
+    ("resume", {}),
+    ("speed", {"speed": 2.0}),
+    ("add_cubes", {"poses": [[1.0, 1.0, 0.0]]}),
+    ("remove_cubes", {"indices": [0]}),
+    ("reset", {"seed": 3}),
+    ("checkpoint", {"path": "PLACEHOLDER"}),
+    ("snapshot", {"path": "PLACEHOLDER"}),
+]
+
+
+async def test_admin_without_the_token_is_refused(world: RunningWorld, tmp_path: Path) -> None:
+    c = world.client()
+    before = world.sim.truth()
+    for op, args in ADMIN_OPS_WITH_ARGS:
+        args = {
+            k: str(tmp_path / f"{op}.out") if v == "PLACEHOLDER" else v for k, v in args.items()
+        }
+        for token in (None, "", "wrong", ADMIN_TOKEN + "x", ADMIN_TOKEN.upper()):
+            with pytest.raises(ReplyError) as err:
+                await world.admin(c, op, token=token, **args)
+            assert err.value.error == "AuthError", (op, token)
+    assert world.sim.truth()["cubes"] == before["cubes"]
+    assert not any(tmp_path.iterdir()), "nothing was written"
+    status = await world.admin(c, "status", token=None)
+    assert not status["paused"] and status["speed"] == 1.0
+    assert status["rejected_total"] >= 5 * len(ADMIN_OPS_WITH_ARGS)
+
+
+async def test_admin_with_the_token_works(world: RunningWorld, tmp_path: Path) -> None:
+    c = world.client()
+    truth = Watch(c, world.keys.truth)
+    clock = Watch(c, world.keys.clock)
+    status = await world.admin(c, "status")
+    assert status["cubes"] == 5 and status["mode"] == "lockstep"
+
+    paused = await world.admin(c, "pause")
+    assert paused["ok"] and paused["paused"]
+    await clock.wait_for(lambda m: m["paused"])
+    t_paused = await assert_steady(lambda: world.sim.t)
+    assert (await world.admin(c, "status"))["t"] == t_paused
+    resumed = await world.admin(c, "resume")
+    assert not resumed["paused"]
+    await clock.wait_for(lambda m: not m["paused"] and m["t"] > t_paused)
+
+    assert (await world.admin(c, "speed", speed=4.0))["speed"] == 4.0
+    with pytest.raises(ReplyError, match="PayloadError"):
+        await world.admin(c, "speed", speed=0.0)
+
+    added = await world.admin(c, "add_cubes", poses=[[0.3, 0.3, 0.0], [1.7, 1.7, 1.0]])
+    assert added["cubes"] == 7
+    msg = await truth.wait_for(lambda m: len(m["cubes"]) == 7)
+    assert [0.3, 0.3, 0.0] in msg["cubes"] and [1.7, 1.7, 1.0] in msg["cubes"]
+    with pytest.raises(ReplyError, match="PayloadError"):
+        await world.admin(c, "add_cubes", poses=[[5.0, 5.0, 0.0]])  # outside the arena
+
+    removed = await world.admin(c, "remove_cubes", indices=[5, 6])
+    assert removed["cubes"] == 5
+    with pytest.raises(ReplyError, match="PayloadError"):
+        await world.admin(c, "remove_cubes", indices=[5])
+
+    reset = await world.admin(c, "reset", seed=11, cubes=12)
+    assert reset["cubes"] == 12
+    msg = await truth.wait_for(lambda m: len(m["cubes"]) == 12)
+
+    path = tmp_path / "ckpt.json"
+    saved = await world.admin(c, "checkpoint", path=str(path))
+    assert saved["ok"] and Path(saved["path"]) == path and path.is_file()
+    assert len(checkpoint.load(path).arena.cubes) == 12
+
+    png = tmp_path / "snap.png"
+    assert (await world.admin(c, "snapshot", path=str(png)))["ok"] and png.stat().st_size > 0
+
+    with pytest.raises(ReplyError, match="unknown admin operation"):
+        await world.admin(c, "explode")
+
+
+async def test_pause_does_not_cut_a_lockstep_round_short(world_factory: WorldFactory) -> None:
+    """A robot in the middle of its tick must not see time move under it on pause."""
+    world = await world_factory(EMPTY, straggler_timeout=30.0)
+    c = world.client()
+    async with RobotClient(c, world.keys, 1) as robot:
+        await robot.register(pose=[1.0, 1.0, 0.0])
+        robot.acking = False
+        server = world.server
+        await wait_until(lambda: 1 in server._expected and 1 not in server._acks)  # a round waits
+        t0 = world.sim.t
+        await world.admin(c, "pause")
+        assert await assert_steady(lambda: world.sim.t) == t0
+        robot.acking = True
+        await world.admin(c, "resume")
+        await robot.wait_clock(lambda clock: clock["t"] > t0 and not clock["paused"])
+
+
+async def test_hung_robot_is_skipped_after_the_straggler_timeout(
+    world_factory: WorldFactory,
+) -> None:
+    timeout = 0.3
+    world = await world_factory(EMPTY, straggler_timeout=timeout)
+    c = world.client()
+    events = Watch(c, world.keys.events)
+    async with RobotClient(c, world.keys, 1) as good, RobotClient(c, world.keys, 2) as hung:
+        await good.register(pose=[0.5, 0.5, 0.0])
+        await hung.register(pose=[1.5, 1.5, 0.0])
+        await good.drive("speed", v=0.2, w=0.0)
+        hung.acking = False
+        t_hang = time.monotonic()
+        event = await events.wait_for(lambda e: e["event"] == "straggler" and e.get("id") == 2)
+        waited = time.monotonic() - t_hang
+        assert timeout * 0.9 <= waited < timeout + 5.0
+        t_skip = world.sim.t
+        # Later rounds no longer wait for the straggler: 20 rounds of max_skip take far less
+        # than the 20 x 0.3 s they would if each still waited for it.
+        clock = await good.wait_clock(lambda m: m["t"] >= t_skip + 5.0, timeout=4.0)
+        assert clock["seq"] > event["detail"]["seq"]
+        assert 2 in world.server.stragglers
+        assert world.sim.arena.robot_pose(1).x > 0.5 + 0.2
+        metrics = Watch(c, world.keys.metrics)
+        m = await metrics.wait_for(lambda m: m["straggler_events"] >= 1)
+        assert m["stragglers"] == [2]
+        # The hung robot comes back: it is expected again.
+        hung.acking = True
+        await events.wait_for(lambda e: e["event"] == "straggler_rejoined" and e.get("id") == 2)
+        assert 2 not in world.server.stragglers
+        assert world.sim.record(2).status == ALIVE
+
+
+@pytest.mark.parametrize(
+    ("request_dt", "max_skip", "expected_jump"),
+    [(1.0, 2.0, 1.0), (0.333, 2.0, 0.34), (5.0, 1.5, 1.5), (0.001, 2.0, 0.01)],
+)
+async def test_next_t_makes_the_world_skip_ahead_in_one_round(
+    world_factory: WorldFactory, request_dt: float, max_skip: float, expected_jump: float
+) -> None:
+    world = await world_factory(EMPTY, max_skip=max_skip)
+    c = world.client()
+    clock = Watch(c, world.keys.clock)
+    requested: dict[int, float] = {}
+
+    def next_t(tick: dict[str, Any]) -> float:
+        requested[tick["seq"]] = tick["t"]
+        return tick["t"] + request_dt
+
+    async with RobotClient(c, world.keys, 1, next_t=next_t) as robot:
+        await robot.register()
+        seq0 = world.server.seq + 1  # the first round that expects this robot
+        await clock.wait_for(lambda m: m["seq"] >= seq0 + 4)
+        by_seq = {m["seq"]: m["t"] for m in clock.messages}
+        for seq in range(seq0, seq0 + 4):
+            assert seq in requested, "the robot acked every round"
+            assert by_seq[seq + 1] - by_seq[seq] == pytest.approx(expected_jump, abs=1e-6)
+
+
+async def test_checkpoint_load_and_resume_with_the_old_secret(
+    world_factory: WorldFactory, tmp_path: Path
+) -> None:
+    world = await world_factory()  # 5 seeded cubes
+    c = world.client()
+    path = tmp_path / "world.json"
+    async with RobotClient(c, world.keys, 4) as robot, RobotClient(c, world.keys, 5) as other:
+        await robot.register(pose=[0.2, 0.2, 0.5])
+        await other.register(pose=[1.8, 0.2, 2.0])
+        await robot.drive("curve", distance=0.3, angle=1.0, speed=0.3)
+        await robot.wait_done()
+        await world.admin(c, "add_cubes", poses=[[1.0, 1.9, 0.1]])
+        await world.admin(c, "pause")
+        saved = await world.admin(c, "checkpoint", path=str(path))
+        secret, odometry = robot.secret, (await robot.sensor("odometry"))
+        assert saved["t"] == world.sim.t
+        live = world.sim
+        loaded = checkpoint.load(path)
+        assert loaded.t == live.t and loaded.dt == live.dt
+        assert len(loaded.arena.cubes) == len(live.arena.cubes) == 6
+        for a, b in zip(loaded.arena.cube_poses(), live.arena.cube_poses(), strict=True):
+            assert a.as_list() == pytest.approx(b.as_list(), abs=1e-9)
+        assert sorted(loaded.robots) == sorted(live.robots) == [4, 5]
+        for rid in (4, 5):
+            assert loaded.arena.robot_pose(rid).as_list() == pytest.approx(
+                live.arena.robot_pose(rid).as_list(), abs=1e-9
+            )
+            assert loaded.odometry(rid) == pytest.approx(live.odometry(rid), abs=1e-9)
+            assert loaded.robots[rid].secret == live.robots[rid].secret
+            assert loaded.robots[rid].status == INERT, "nobody drives a resumed body yet"
+    await world.stop()
+
+    # The world restarts from the file; the robot process comes back with its old secret.
+    resumed = await world_factory(sim=checkpoint.load(path))
+    c2 = resumed.client()
+    events = Watch(c2, resumed.keys.events)
+    async with RobotClient(c2, resumed.keys, 4) as back:
+        reply = await back.register(secret=secret)
+        assert reply["secret"] == secret
+        assert reply["t"] >= saved["t"]
+        assert reply["odometry"] == pytest.approx([odometry["x"], odometry["y"], odometry["theta"]])
+        await events.wait_for(lambda e: e["event"] == "robot_reclaimed" and e.get("id") == 4)
+        assert resumed.sim.record(4).status == ALIVE
+        assert resumed.sim.record(5).status == INERT
+        start = resumed.sim.arena.robot_pose(4)
+        await back.drive("straight", distance=0.1, speed=0.2)
+        await back.wait_done()
+        moved = resumed.sim.arena.robot_pose(4)
+        assert math.hypot(moved.x - start.x, moved.y - start.y) == pytest.approx(0.1, abs=0.01)
+
+
+async def test_checkpoint_resume_without_the_secret_is_a_takeover(
+    world_factory: WorldFactory, tmp_path: Path
+) -> None:
+    world = await world_factory(EMPTY)
+    c = world.client()
+    path = tmp_path / "world.json"
+    async with RobotClient(c, world.keys, 1) as robot:
+        await robot.register(pose=[1.0, 1.0, 0.0])
+        await world.admin(c, "checkpoint", path=str(path))
+        old = robot.secret
+    resumed = await world_factory(sim=checkpoint.load(path))
+    c2 = resumed.client()
+    async with RobotClient(c2, resumed.keys, 1) as newcomer:
+        reply = await newcomer.register()
+        assert reply["secret"] != old
+    assert resumed.sim.arena.robot_pose(1).as_list() == pytest.approx([1.0, 1.0, 0.0], abs=1e-6)
