@@ -1,8 +1,8 @@
 """Commander (thesis 5.2, 5.3): runs one behaviour at a time, chosen by the last result code.
 
-The Commander never interrupts a behaviour.  If the world goes away, the running
-behaviour fails with WorldUnavailable; the Commander then waits until the robot has a
-body again and starts over from its first behaviour.  Cancelling the Commander (the
+The Commander never interrupts a behaviour.  If the world goes away (or refuses a
+request), the running behaviour fails with a RoboticsError; the Commander then waits
+until the robot has a body again and starts over from its first behaviour.  Cancelling the Commander (the
 Starter stopping the clustering) stops the motors on the way out.
 """
 
@@ -14,11 +14,12 @@ import logging
 from collections.abc import Callable, Mapping
 
 from clustering.behavior import Behavior, Result, Status
-from robotics.errors import RoboticsError, WorldUnavailable
+from robotics.errors import RoboticsError
 from robotics.runtime import Devices, until_world
 
 log = logging.getLogger("swarm.robot")
 Transition = Callable[[str, Result], str]
+RETRY_S = 1.0
 
 
 class Commander:
@@ -43,10 +44,13 @@ class Commander:
                 self.status.behavior = self.behaviors[current].name
                 try:
                     result = await self.behaviors[current].run()
-                except WorldUnavailable as exc:
+                except RoboticsError as exc:
+                    # The world is gone, or refused a request: pause, then start over once the
+                    # robot has a body again.  A swarm robot never gives up for good.
                     log.info("robot %d: %s; behaviours paused", self.devices.robot_id, exc)
                     self.status.note = "world unavailable"
                     await until_world(self.devices)
+                    await self.devices.timer.sleep(RETRY_S)
                     self.status.note = ""
                     current = self.first
                     continue
