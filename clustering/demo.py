@@ -24,7 +24,7 @@ import zenoh
 from clustering.strategies import STRATEGIES
 from robotics.launcher import Launcher
 from world import net
-from world.cli import parse_size, positive
+from world.argtypes import arena_size, positive
 from world.protocol import Keys, dumps
 
 log = logging.getLogger("swarm.demo")
@@ -39,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="seed of the world and robots (default 1)")
     p.add_argument(
         "--arena",
-        type=parse_size,
+        type=arena_size,
         default=(2.0, 2.0),
         metavar="WxH",
         help="arena in metres (default 2.0x2.0)",

@@ -27,6 +27,7 @@ from robotics.errors import IdInUse, RegistrationError, ZenohUnreachable
 from robotics.radio import RadioConfig
 from robotics.runtime import CONNECT_TIMEOUT_S, Devices, RobotOptions, run_robot
 from world import net
+from world.argtypes import fraction, non_negative
 from world.errors import PayloadError
 from world.protocol import MAX_ROBOT_ID, get_str, loads
 
@@ -53,26 +54,6 @@ def pose(text: str) -> tuple[float, float, float]:
     if not all(math.isfinite(v) for v in (x, y, th)):
         raise argparse.ArgumentTypeError("pose values must be finite")
     return x, y, math.radians(th)
-
-
-def fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError("must be between 0 and 1")
-    return value
-
-
-def non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (value >= 0 and math.isfinite(value)) and value != math.inf:
-        raise argparse.ArgumentTypeError("must be a non-negative number")
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -11,6 +11,7 @@ import signal
 import sys
 
 from world import checkpoint, net, scenario
+from world.argtypes import arena_size, positive
 from world.errors import WorldError
 from world.model import NoiseModel
 from world.protocol import Keys
@@ -20,28 +21,6 @@ from world.sim import Simulation
 ADMIN_TOKEN_ENV = "SWARM_ADMIN_TOKEN"
 PARENT_ENV = "SWARM_PARENT_PID"
 """Set by swarm-launch: the world stops when its launcher is gone, even after a kill -9."""
-
-
-def parse_size(text: str) -> tuple[float, float]:
-    try:
-        w, h = (float(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"arena size must look like 2.0x2.0, not {text!r}"
-        ) from None
-    if not (0.3 <= w <= 100 and 0.3 <= h <= 100):
-        raise argparse.ArgumentTypeError("arena sides must be between 0.3 and 100 m")
-    return w, h
-
-
-def positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0 or value != value or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a positive finite number")
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -59,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument(
         "--arena",
-        type=parse_size,
+        type=arena_size,
         default=(2.0, 2.0),
         metavar="WxH",
         help="arena size in metres (default 2.0x2.0)",
