@@ -43,7 +43,8 @@ class Commander:
             while True:
                 self.status.behavior = self.behaviors[current].name
                 try:
-                    result = await self.behaviors[current].run()
+                    with self.devices.link.behaviour_scope():
+                        result = await self.behaviors[current].run()
                 except RoboticsError as exc:
                     # The world is gone, or refused a request: pause, then start over once the
                     # robot has a body again.  A swarm robot never gives up for good.

@@ -52,9 +52,9 @@ class Starter:
             finally:
                 for task in (clustering, stop):
                     task.cancel()
-                for task in (clustering, stop):
-                    with contextlib.suppress(asyncio.CancelledError):
-                        await task
+                # return_exceptions: a failed clustering is reported below, not re-raised
+                # here, which would take the whole robot process down with it.
+                await asyncio.gather(clustering, stop, return_exceptions=True)
             if clustering.done() and not clustering.cancelled() and clustering.exception():
                 log.error(
                     "robot %d: clustering failed: %r", self.devices.robot_id, clustering.exception()

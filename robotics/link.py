@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import contextvars
 import json
 import logging
+import secrets
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,6 +27,8 @@ from world.protocol import Keys, dumps
 log = logging.getLogger("swarm.robot")
 REQUEST_TIMEOUT_S = 3.0
 REGISTER_RETRY_S = 0.2
+NO_ANSWER = "NoAnswer"
+"""`_error`'s name for an error reply that did not come from the world (a Zenoh timeout)."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +52,9 @@ class WorldLink:
         self.session, self.keys, self.robot_id = session, keys, robot_id
         self.start_pose = start_pose
         self.secret = ""
+        self.claim = secrets.token_hex(16)
+        """Sent with every registration: lets the world recognise this process asking again
+        after a registration reply was lost, before it knows its secret."""
         self.mode = "unknown"
         self.world_up = asyncio.Event()
         self.registered = asyncio.Event()
@@ -56,6 +64,11 @@ class WorldLink:
         self._token: zenoh.LivelinessToken | None = None
         self._world_sub: zenoh.Subscriber | None = None
         self._reregister: asyncio.Event = asyncio.Event()
+        self.outages = 0
+        """How many times the world went away; a behaviour's commands do not survive one."""
+        self._scope: contextvars.ContextVar[int | None] = contextvars.ContextVar(
+            f"outages_at_behaviour_start_{robot_id}", default=None
+        )
 
     # lifecycle ---------------------------------------------------------------------------------
     async def ensure_id_free(self) -> None:
@@ -95,6 +108,7 @@ class WorldLink:
             self._reregister.set()
         else:
             log.warning("robot %d: world went away; pausing until it is back", self.robot_id)
+            self.outages += 1
             self.world_up.clear()
             self.registered.clear()
 
@@ -114,7 +128,9 @@ class WorldLink:
 
     async def register(self) -> None:
         """Get (or reclaim, with our secret) a body; retries while the world has not seen our token."""
-        msg: dict[str, Any] = {"secret": self.secret} if self.secret else {}
+        msg: dict[str, Any] = {"claim": self.claim}
+        if self.secret:
+            msg["secret"] = self.secret
         if self.start_pose is not None and not self.secret:
             msg["pose"] = list(self.start_pose)
         while True:
@@ -130,17 +146,36 @@ class WorldLink:
                 log.info("robot %d: registered with the world (%s clock)", self.robot_id, self.mode)
                 return
             err = _error(reply)
+            if err.get("error") == NO_ANSWER:  # the world is too busy or gone: try again
+                await asyncio.sleep(REGISTER_RETRY_S)
+                continue
             if "live in another process" in err.get("message", ""):
                 raise IdInUse(err["message"])
             if err.get("error") != "AuthError":
                 raise RegistrationError(err.get("message", "registration refused"))
             await asyncio.sleep(REGISTER_RETRY_S)  # the world has not seen our token yet
 
+    @contextlib.contextmanager
+    def behaviour_scope(self) -> Iterator[None]:
+        """Run one behaviour in this scope (the Commander does): if the world goes away
+        meanwhile, its next request raises WorldUnavailable, even after the body is back.
+
+        A resumed world holds the body stopped, so a behaviour that slept through the outage
+        would otherwise carry on as if its last motion command still ran."""
+        token = self._scope.set(self.outages)
+        try:
+            yield
+        finally:
+            self._scope.reset(token)
+
     # requests ----------------------------------------------------------------------------------
     async def request(self, key: str, fields: dict[str, Any] | None = None) -> Reply:
         """An authenticated query; raises WorldUnavailable if the world is gone or silent."""
         if not self.world_up.is_set() or not self.registered.is_set():
             raise WorldUnavailable("the world server is not available")
+        since = self._scope.get()
+        if since is not None and since != self.outages:
+            raise WorldUnavailable("the world went away during this behaviour; it starts over")
         payload = dumps({"secret": self.secret, **(fields or {})})
         replies = await self._raw(key, payload)
         if not replies:
@@ -148,6 +183,8 @@ class WorldLink:
         reply = replies[0]
         if reply.ok is None:
             err = _error(reply)
+            if err.get("error") == NO_ANSWER:
+                raise WorldUnavailable(f"no answer from the world on {key}: {err['message']}")
             if err.get("error") == "AuthError":
                 self.registered.clear()
                 self._reregister.set()
@@ -172,8 +209,11 @@ class WorldLink:
 def _error(reply: zenoh.Reply) -> dict[str, Any]:
     if reply.err is None:
         return {"message": "empty error reply"}
+    raw = reply.err.payload.to_bytes()
     try:
-        data = json.loads(reply.err.payload.to_bytes())
+        data = json.loads(raw)
     except ValueError:
-        return {"message": "unreadable error reply"}
+        # Not the world's (its errors are JSON): Zenoh itself answers "Timeout" when no
+        # reply came within the query timeout, e.g. from a world swamped by a large swarm.
+        return {"error": NO_ANSWER, "message": raw[:200].decode("utf-8", "replace")}
     return data if isinstance(data, dict) else {"message": str(data)}

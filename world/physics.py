@@ -135,6 +135,9 @@ class Arena:
         """A dead robot: motors off, it stays where it died and only floor friction holds it."""
         r = self.robots[robot_id]
         r.drive(0.0, 0.0)
+        # Geared motors that lose power hold the wheels: the body stops where it is.
+        r.body.velocity = (0.0, 0.0)
+        r.body.angular_velocity = 0.0
         r.set_traction(ROBOT_FLOOR_MU * r.model.mass_kg * GRAVITY)
 
     def revive(self, robot_id: int) -> None:

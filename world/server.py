@@ -12,6 +12,7 @@ import contextlib
 import hmac
 import logging
 import math
+import secrets
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -78,6 +79,8 @@ class WorldServer:
         self._recent_drops: list[float] = []
         self._hold_removal_until = 0.0
         self._removals: dict[int, asyncio.TimerHandle] = {}
+        self._claims: dict[int, str] = {}
+        """Per robot id, the `claim` of the process that last registered it (see register)."""
         self._next_truth = sim.t
         self._next_links = sim.t
         self._next_checkpoint = sim.t + (config.checkpoint_every or math.inf)
@@ -372,6 +375,7 @@ class WorldServer:
         rid = protocol.robot_id_from_key(str(query.key_expr), "robot")
         msg = self._payload(query)
         secret = get_str(msg, "secret", max_len=128, default="")
+        claim = get_str(msg, "claim", max_len=128, default="")
         pose = Pose(*get_pose(msg, "pose", bound=100.0)) if msg.get("pose") is not None else None
         if pose is not None and not (
             0 < pose.x < self.sim.scenario.width and 0 < pose.y < self.sim.scenario.height
@@ -382,15 +386,20 @@ class WorldServer:
         rec = self.sim.robots.get(rid)
         if rec is not None:
             owner = bool(secret) and _same_secret(secret, rec.secret)
+            if not owner and rec.status == ALIVE and len(claim) >= 16:
+                # The same process asking again: the reply that carried its secret was lost
+                # (a Zenoh query timeout on a busy world), so it does not know it yet.
+                owner = _same_secret(claim, self._claims.get(rid, ""))
             if rec.status == ALIVE and not owner:
                 raise AuthError(f"robot id {rid} is live in another process")
             if not owner:
-                rec.secret = secret_for_takeover()
+                rec.secret = secrets.token_hex(16)
             self._revive(rid, "robot_reclaimed" if owner else "robot_taken_over")
         else:
             rec = self.sim.spawn(rid, pose)
             self.event("robot_joined", rid)
             log.info("robot %d joined at %s", rid, self.sim.arena.robot_pose(rid).as_list())
+        self._claims[rid] = claim
         m = self.sim.model
         return {
             "ok": True,
@@ -653,9 +662,3 @@ def _same_secret(given: str, expected: str) -> bool:
     return hmac.compare_digest(
         given.encode("utf-8", "surrogatepass"), expected.encode("utf-8", "surrogatepass")
     )
-
-
-def secret_for_takeover() -> str:
-    import secrets
-
-    return secrets.token_hex(16)

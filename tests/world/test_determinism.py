@@ -22,7 +22,12 @@ def run(seed: int) -> tuple[list[list[float]], list[float], list[list[float]], b
         if step % 50 == 0:
             psd += [sim.psd(rid) for rid in sorted(sim.robots)]
     frame = sim.camera_frame(4).tobytes()
-    return [r["pose"] for r in sim.truth()["robots"]], [c for p in sim.truth()["cubes"] for c in p], psd, frame
+    return (
+        [r["pose"] for r in sim.truth()["robots"]],
+        [c for p in sim.truth()["cubes"] for c in p],
+        psd,
+        frame,
+    )
 
 
 def test_same_seed_same_run_with_noise_on() -> None:

@@ -1,0 +1,189 @@
+"""Timer: simulated seconds in both clock modes, and lockstep skipping ahead."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from types import SimpleNamespace
+
+import pytest
+
+from robotics.timer import RESOLUTION_S, Timer
+from tests.helpers import RobotClient
+from tests.robotics.conftest import RobotFactory
+from tests.robotics.support import EMPTY, WAIT_S
+from world.protocol import Keys, dumps
+
+
+async def test_realtime_speed_10_sleep_is_a_tenth_of_wall_time(
+    world_factory, robot_factory: RobotFactory
+) -> None:
+    world = await world_factory(EMPTY, mode="realtime", speed=10.0)
+    d = await robot_factory(world, 1, (1.0, 1.0, 0.0))
+    async with asyncio.timeout(WAIT_S):
+        await d.timer.started.wait()
+    assert d.timer.mode == "realtime" and d.timer.speed == 10.0
+    await d.timer.sleep(0)  # onto the timer's grid, so that a sleep of 1 s is 1 s
+    sim0, world0, wall0 = d.timer.now(), world.sim.t, time.monotonic()
+    await d.timer.sleep(1.0)
+    wall = time.monotonic() - wall0
+    sim, world_sim = d.timer.now() - sim0, world.sim.t - world0
+    assert 0.05 <= wall <= 0.5, f"Timer.sleep(1.0) at speed 10 took {wall:.3f} s of wall time"
+    # Never early; late only by however long a loaded machine took to run the wake-up,
+    # and the simulated seconds that passed are speed x the wall seconds.
+    assert sim >= 1.0 - 1e-6
+    assert sim == pytest.approx(10.0 * wall, abs=0.1 + RESOLUTION_S)
+    assert world_sim == pytest.approx(sim, abs=0.5)
+
+
+async def test_lockstep_sleep_is_exact_and_the_world_skips_ahead(
+    world_factory, robot_factory: RobotFactory
+) -> None:
+    world = await world_factory(EMPTY)
+    d = await robot_factory(world, 1, (1.0, 1.0, 0.0))
+    await d.timer.sleep(0)  # onto the timer's grid, inside the lockstep rhythm
+    assert d.timer.mode == "lockstep"
+    seq0, t0, world_t0 = world.server.seq, d.timer.now(), world.sim.t
+    await d.timer.sleep(1.0)
+    assert d.timer.now() - t0 == pytest.approx(1.0, abs=0.01)
+    assert world.sim.t - world_t0 == pytest.approx(1.0, abs=0.01)
+    rounds = world.server.seq - seq0
+    assert 1 <= rounds <= 20, f"{rounds} rounds for one simulated second (100 steps)"
+
+
+async def test_sleeps_end_on_the_timer_grid(world_factory, robot_factory: RobotFactory) -> None:
+    world = await world_factory(EMPTY)
+    d = await robot_factory(world, 1, (1.0, 1.0, 0.0))
+    for seconds in (0.0, 0.013, RESOLUTION_S, 0.37, 1.0):
+        before = d.timer.now()
+        await d.timer.sleep(seconds)
+        after = d.timer.now()
+        assert after - before >= max(seconds, d.timer.dt) - 1e-9
+        assert after - before <= seconds + RESOLUTION_S + 1e-9
+        ticks = after / RESOLUTION_S
+        assert abs(ticks - round(ticks)) < 1e-6, f"woke at {after}, off the grid"
+    assert world.sim.t == pytest.approx(d.timer.now(), abs=1e-9)
+
+
+async def test_lockstep_skips_to_the_earliest_request_of_any_robot(
+    world_factory, robot_factory: RobotFactory
+) -> None:
+    """A second robot asks for an earlier time: the world stops there, then goes on to ours."""
+    world = await world_factory(EMPTY)
+    d = await robot_factory(world, 1, (0.5, 0.5, 0.0))
+    wake: list[float] = []
+    armed = asyncio.Event()
+
+    def next_t(clock: dict) -> float | None:
+        if not armed.is_set():
+            return clock["t"] + 0.01  # crawl, one step a round, until the test is ready
+        if not wake:
+            wake.append(round(clock["t"] + 0.33, 6))
+        return wake[0] if clock["t"] < wake[0] - 1e-9 else None
+
+    async with RobotClient(world.client(), world.keys, 2, next_t=next_t) as other:
+        await other.register(pose=[1.5, 1.5, 0.0])
+        await other.wait_clock(lambda c: True)
+        await d.timer.sleep(0)
+        t_start = d.timer.now()
+        sleeper = asyncio.create_task(d.timer.sleep(1.0))
+        armed.set()
+        clock = await other.wait_clock(lambda c: bool(wake) and c["t"] >= wake[0] - 1e-9)
+        assert clock["t"] == pytest.approx(wake[0], abs=1e-9), "the world stopped where asked"
+        assert not sleeper.done()
+        async with asyncio.timeout(WAIT_S):
+            await sleeper
+        assert d.timer.now() - t_start == pytest.approx(1.0, abs=0.011)
+
+
+async def test_wait_for_times_out_in_simulated_seconds(
+    world_factory, robot_factory: RobotFactory
+) -> None:
+    world = await world_factory(EMPTY)
+    d = await robot_factory(world, 1, (1.0, 1.0, 0.0))
+    await d.timer.sleep(0)
+    t0 = d.timer.now()
+    never = asyncio.get_running_loop().create_future()
+    with pytest.raises(TimeoutError):
+        await d.timer.wait_for(never, 0.5)
+    assert d.timer.now() - t0 == pytest.approx(0.5, abs=0.011)
+    assert never.cancelled()
+    assert await d.timer.wait_for(asyncio.sleep(0, "ready"), 5.0) == "ready"
+    with pytest.raises(ValueError):
+        await d.timer.sleep_until(float("nan"))
+
+
+# The Timer alone, fed clock messages by hand: deterministic regressions -----------------------
+class FakeSample:
+    def __init__(self, msg: dict) -> None:
+        self.payload = self
+        self._data = dumps(msg)
+
+    def to_bytes(self) -> bytes:
+        return self._data
+
+
+class FakeSession:
+    def __init__(self) -> None:
+        self.puts: list[tuple[str, dict]] = []
+
+    def put(self, key: str, payload: bytes) -> None:
+        self.puts.append((key, json.loads(payload)))
+
+
+def fake_timer() -> tuple[Timer, FakeSession, SimpleNamespace]:
+    link = SimpleNamespace(
+        robot_id=9,
+        keys=Keys("unit"),
+        secret="s3cret",
+        registered=asyncio.Event(),
+        in_flight=0,
+        idle=asyncio.Event(),
+    )
+    link.idle.set()
+    session = FakeSession()
+    return Timer(session, link), session, link  # type: ignore[arg-type]
+
+
+def tick(timer: Timer, t: float, seq: int) -> None:
+    timer._on_clock(FakeSample({"t": t, "seq": seq, "mode": "lockstep", "speed": 1.0, "dt": 0.01}))
+
+
+async def spin() -> None:
+    for _ in range(20):
+        await asyncio.sleep(0)
+
+
+async def test_first_sleep_counts_from_the_worlds_time_not_from_zero() -> None:
+    """A robot joining a world at t = 500 s: its first sleep of 1 s lasts 1 s."""
+    timer, _, _ = fake_timer()
+    sleeper = asyncio.create_task(timer.sleep(1.0))
+    await spin()
+    tick(timer, 500.0, 1)
+    await spin()
+    assert not sleeper.done(), "woke at once: the deadline was taken from t = 0"
+    tick(timer, 500.5, 2)
+    await spin()
+    assert not sleeper.done()
+    tick(timer, 501.0, 3)
+    await spin()
+    assert sleeper.done()
+
+
+async def test_a_tick_that_overtakes_the_registration_reply_is_still_acked() -> None:
+    timer, session, link = fake_timer()
+    task = asyncio.create_task(timer.run_lockstep())
+    try:
+        tick(timer, 2.0, 7)  # the world already expects us in round 7 ...
+        await spin()
+        assert session.puts == []
+        link.registered.set()  # ... and our registration reply comes in just after
+        async with asyncio.timeout(WAIT_S):
+            while not session.puts:
+                await asyncio.sleep(0.001)  # a timer wait: the robot's loop can settle
+        key, ack = session.puts[0]
+        assert key == Keys("unit").ack(9)
+        assert ack == {"secret": "s3cret", "seq": 7, "next_t": None}
+    finally:
+        task.cancel()
