@@ -76,7 +76,7 @@ def summarise(strategy: str, runs: list[dict[str, Any]], limit: float) -> str:
     failed = [r for r in runs if not r.get("clustered")]
     walls = (
         ", ".join(
-            f"seed {r['seed']}: {r.get('cubes_against_walls', '?')} of {r.get('clusters', '?')} clusters"
+            f"seed {r['seed']}: {r.get('cubes_against_walls', '?')} cubes against walls, {r.get('clusters', '?')} clusters"
             for r in failed
         )
         or "-"
@@ -84,7 +84,7 @@ def summarise(strategy: str, runs: list[dict[str, Any]], limit: float) -> str:
     wall_s = sum(r.get("wall_time_s", 0.0) for r in runs)
     return (
         f"{strategy:<10} {len(ok):>2}/{len(runs):<2}  {quartiles(single):>18}  {quartiles(ninety):>18}"
-        f"  {wall_s / max(1, len(runs)):>7.0f}   failures (cubes against walls): {walls}"
+        f"  {wall_s / max(1, len(runs)):>7.0f}   failures: {walls}"
     )
 
 

@@ -42,8 +42,12 @@ class Commander:
         try:
             while True:
                 self.status.behavior = self.behaviors[current].name
+                # A behaviour's device calls fail once the world has gone away during it
+                # (WorldLink.behaviour_scope); test doubles without a link run unscoped.
+                link = getattr(self.devices, "link", None)
+                scope = link.behaviour_scope() if link is not None else contextlib.nullcontext()
                 try:
-                    with self.devices.link.behaviour_scope():
+                    with scope:
                         result = await self.behaviors[current].run()
                 except RoboticsError as exc:
                     # The world is gone, or refused a request: pause, then start over once the

@@ -58,6 +58,9 @@ class Timer:
         self.dt = 0.01
         self.paused = False
         self.started = asyncio.Event()
+        self._clocked = asyncio.Event()
+        self._clock_outages = 0
+        """`link.outages` when the last clock message came: which world `t` is from."""
         self._wall_at_tick = time.monotonic()
         self._sleepers: list[tuple[float, int, asyncio.Future[None]]] = []
         self._holds: list[float] = []
@@ -88,10 +91,12 @@ class Timer:
     # waiting -----------------------------------------------------------------------------------
     async def sleep(self, seconds: float) -> None:
         """Wait `seconds` of simulated time, ending on the next multiple of RESOLUTION_S."""
-        if not self.started.is_set():
-            # Before the world's first clock message `now()` is 0, not the world's time: a
-            # robot joining at t = 500 s would otherwise wake at once from its first sleep.
-            await self.started.wait()
+        while not self.started.is_set() or self._clock_outages != self.link.outages:
+            # Until a clock message of the current world has come, `now()` is not its time
+            # (0 at start, the old world's after a restart): a robot joining a world at
+            # t = 500 s would otherwise wake at once from its first sleep.
+            self._clocked.clear()
+            await self._clocked.wait()
         await self.sleep_until(self.now() + max(seconds, 1e-6))
 
     async def sleep_until(self, deadline: float) -> None:
@@ -165,7 +170,9 @@ class Timer:
         self.t, self.seq, self.mode, self.speed, self.paused = t, seq, mode, speed, paused
         self.dt = dt
         self._wall_at_tick = time.monotonic()
+        self._clock_outages = self.link.outages
         self.started.set()
+        self._clocked.set()
         self._wake_due()
         if mode == "lockstep":
             self._tick.set()

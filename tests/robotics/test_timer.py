@@ -139,6 +139,7 @@ def fake_timer() -> tuple[Timer, FakeSession, SimpleNamespace]:
         secret="s3cret",
         registered=asyncio.Event(),
         in_flight=0,
+        outages=0,
         idle=asyncio.Event(),
     )
     link.idle.set()
@@ -187,3 +188,20 @@ async def test_a_tick_that_overtakes_the_registration_reply_is_still_acked() -> 
         assert ack == {"secret": "s3cret", "seq": 7, "next_t": None}
     finally:
         task.cancel()
+
+
+async def test_first_sleep_after_a_world_restart_counts_from_the_new_worlds_time() -> None:
+    timer, _, link = fake_timer()
+    tick(timer, 0.5, 40)
+    link.outages += 1  # the world went away; a resumed one is at t = 2 s already
+    sleeper = asyncio.create_task(timer.sleep(1.0))
+    await spin()
+    tick(timer, 2.0, 1)
+    await spin()
+    assert not sleeper.done(), "woke at once: the deadline was taken from the old world's t"
+    tick(timer, 2.5, 2)
+    await spin()
+    assert not sleeper.done()
+    tick(timer, 3.0, 3)
+    await spin()
+    assert sleeper.done()

@@ -180,5 +180,7 @@ async def test_a_behaviour_that_slept_through_an_outage_starts_over(
     assert (await d.drive.state()).done  # outside any behaviour: fine
     with d.link.behaviour_scope():  # the next behaviour starts afresh
         await d.drive.set_speed(0.1, 0.0)
-        await d.timer.sleep(0.5)
+        t0 = resumed.sim.t
+        await d.timer.sleep(0.5)  # 0.5 s of the resumed world's time, not of the old one's
+        assert resumed.sim.t - t0 >= 0.5 - 1e-9
     assert resumed.sim.record(3).controller.v_cmd == pytest.approx(0.1)
