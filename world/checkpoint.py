@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from world.errors import CheckpointError
+from world.errors import CheckpointError, read_json_object
 from world.model import Pose, Scenario
 from world.sim import Simulation
 
@@ -90,10 +90,4 @@ def save(sim: Simulation, path: str | Path) -> Path:
 
 
 def load(path: str | Path) -> Simulation:
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"cannot read checkpoint {path}: {exc}") from exc
-    if not isinstance(data, dict):
-        raise CheckpointError(f"checkpoint {path} must hold a JSON object")
-    return from_dict(data)
+    return from_dict(read_json_object(path, "checkpoint", CheckpointError))

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
-from world.errors import ScenarioError
+from world.errors import ScenarioError, read_json_object
 from world.model import NoiseModel, Pose, RobotModel, Scenario
 
 MAX_PLACEMENT_TRIES = 200_000
@@ -57,13 +56,7 @@ def generate(
 
 def load(path: str | Path) -> Scenario:
     """Read a scenario file (JSON; format in docs/protocol.md, section 'Scenario files')."""
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ScenarioError(f"cannot read scenario {path}: {exc}") from exc
-    if not isinstance(data, dict):
-        raise ScenarioError(f"scenario {path} must hold a JSON object")
-    return Scenario.from_json(data)
+    return Scenario.from_json(read_json_object(path, "scenario", ScenarioError))
 
 
 def free_pose(

@@ -65,8 +65,6 @@ class WorldServer:
         self.seq = 0
         self.live_tokens: set[int] = set()
         self.stragglers: set[int] = set()
-        self._in_lockstep: set[int] = set()
-        """Robots that have acked at least once: only they hold up a lockstep round."""
         self.straggler_events = 0
         self.rejections = Rejections(log)
         self._acks: dict[int, float | None] = {}
@@ -177,7 +175,7 @@ class WorldServer:
         self._expected = {
             rid
             for rid, rec in self.sim.robots.items()
-            if rec.status == ALIVE and rid in self._in_lockstep and rid not in self.stragglers
+            if rec.status == ALIVE and rid not in self.stragglers
         }
         self._barrier.clear()
         self._publish_clock()
@@ -503,9 +501,6 @@ class WorldServer:
         except (PayloadError, AuthError, UnknownRobotError) as exc:
             self.rejections.reject("ack", str(exc))
             return
-        # A robot joins the barrier with its first ack, so a tick that overtook its
-        # registration reply never costs a straggler timeout.
-        self._in_lockstep.add(rid)
         if rid in self.stragglers:
             self.stragglers.discard(rid)
             self.event("straggler_rejoined", rid, {"seq": seq})
