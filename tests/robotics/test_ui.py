@@ -78,7 +78,12 @@ async def test_keys_start_page_and_stop_the_robot(world_factory) -> None:
                 > 0.05
             )
         )
-        assert controller.segment is not None or controller.v_cmd != 0.0, "the motors run"
+        # The motors run (a turn ends with v = 0 while w ramps down, so either counts).
+        await poll(
+            lambda: (
+                controller.segment is not None or controller.v_cmd != 0.0 or controller.w_cmd != 0.0
+            )
+        )
         await launch.wait_line(f"robot {RID}", "clustering started")
 
         # KEY2 (a raw put on the robot's key) shows the sensor page.
