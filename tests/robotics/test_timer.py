@@ -15,6 +15,10 @@ from tests.robotics.conftest import RobotFactory
 from tests.robotics.support import EMPTY, WAIT_S
 from world.protocol import Keys, dumps
 
+PATIENT_S = 30.0
+"""Straggler timeout of these worlds: on a loaded machine a robot of this test must never be
+skipped, or the simulated times it asserts would shift."""
+
 
 async def test_realtime_speed_10_sleep_is_a_tenth_of_wall_time(
     world_factory, robot_factory: RobotFactory
@@ -40,7 +44,7 @@ async def test_realtime_speed_10_sleep_is_a_tenth_of_wall_time(
 async def test_lockstep_sleep_is_exact_and_the_world_skips_ahead(
     world_factory, robot_factory: RobotFactory
 ) -> None:
-    world = await world_factory(EMPTY)
+    world = await world_factory(EMPTY, straggler_timeout=PATIENT_S)
     d = await robot_factory(world, 1, (1.0, 1.0, 0.0))
     await d.timer.sleep(0)  # onto the timer's grid, inside the lockstep rhythm
     assert d.timer.mode == "lockstep"
@@ -53,7 +57,7 @@ async def test_lockstep_sleep_is_exact_and_the_world_skips_ahead(
 
 
 async def test_sleeps_end_on_the_timer_grid(world_factory, robot_factory: RobotFactory) -> None:
-    world = await world_factory(EMPTY)
+    world = await world_factory(EMPTY, straggler_timeout=PATIENT_S)
     d = await robot_factory(world, 1, (1.0, 1.0, 0.0))
     for seconds in (0.0, 0.013, RESOLUTION_S, 0.37, 1.0):
         before = d.timer.now()
@@ -70,7 +74,7 @@ async def test_lockstep_skips_to_the_earliest_request_of_any_robot(
     world_factory, robot_factory: RobotFactory
 ) -> None:
     """A second robot asks for an earlier time: the world stops there, then goes on to ours."""
-    world = await world_factory(EMPTY)
+    world = await world_factory(EMPTY, straggler_timeout=PATIENT_S)
     d = await robot_factory(world, 1, (0.5, 0.5, 0.0))
     wake: list[float] = []
     armed = asyncio.Event()
@@ -100,7 +104,7 @@ async def test_lockstep_skips_to_the_earliest_request_of_any_robot(
 async def test_wait_for_times_out_in_simulated_seconds(
     world_factory, robot_factory: RobotFactory
 ) -> None:
-    world = await world_factory(EMPTY)
+    world = await world_factory(EMPTY, straggler_timeout=PATIENT_S)
     d = await robot_factory(world, 1, (1.0, 1.0, 0.0))
     await d.timer.sleep(0)
     t0 = d.timer.now()
