@@ -27,8 +27,6 @@ THRESHOLD_DECAY = 0.85
 AVOID_CLUSTER_M = 0.35
 IN_CLUSTER_M = 0.22
 """A cube seen this close to the own cluster point is part of the cluster: leave it."""
-NEAR_CLUSTER_M = 0.5
-"""Nearer than this, a cube that the camera sees joined to others is in the cluster too."""
 STRAIGHT_EVENT_M = 0.15
 CROSSING_S = 6.0
 TURN_STEP_DEG = 30.0
@@ -62,10 +60,7 @@ class Explorer(Behavior):
         cube = self.sir.cube
         if cube is None or cube.t < self.d.timer.now() - FRESH_S:
             return False
-        if not self.cluster.known:
-            return True
-        r = math.hypot(cube.x, cube.y)
-        return not (r < IN_CLUSTER_M or (r < NEAR_CLUSTER_M and cube.grouped))
+        return not (self.cluster.known and math.hypot(cube.x, cube.y) < IN_CLUSTER_M)
 
     async def run(self) -> Result:
         d, sir = self.d, self.sir

@@ -26,10 +26,6 @@ PSD_PERIOD_S = 0.1
 CAMERA_PERIOD_S = 0.3
 """About three frames a simulated second; the EyeBot managed one or two (thesis 2.1)."""
 FRESH_TIMEOUT_S = 0.5
-GROUP_FACTOR = 2.5
-SINGLE_CUBE_FILL = 0.6
-"""min_cube_px is 0.6 of a cube's narrowest run (calibration.py): (min_cube_px / 0.6) squared
-approximates the area of one cube on that row."""
 STALL_LIMIT = 3
 """Consecutive stalled readings before the wheels count as stalled (thesis 6.4.2)."""
 
@@ -44,8 +40,6 @@ class CubeEstimate:
     distance: float
     """Distance from the robot centre when it was seen."""
     frame: int
-    grouped: bool = False
-    """The cube's blob of cube colour in the image is several cubes big: it lies in a cluster."""
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,6 @@ class PsdReading:
 class PSDs:
     def __init__(self, link: WorldLink) -> None:
         self.link = link
-        self.max_range = 0.8
 
     async def read(self) -> PsdReading:
         """Distances in metres; a free sensor reads its maximum range."""

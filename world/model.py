@@ -76,7 +76,6 @@ class RobotModel:
     drive_force_n: float = 2.0
     """Force the wheels can apply: enough to push one or two cubes (0.74 N of floor friction
     each), not a whole cluster, nor a wall; so a push into a big cluster stalls."""
-    color_hue_deg: float = 210.0
     camera: CameraModel = field(default_factory=CameraModel)
     psd: PsdModel = field(default_factory=PsdModel)
 

@@ -21,7 +21,6 @@ MAX_ADMIN_BYTES = 1 << 20
 MAX_RADIO_BYTES = 1024
 """Radio payload limit, as the EyeNet radio carried short messages (thesis 2.1)."""
 MAX_ROBOT_ID = 9999
-JSON_ENCODING = "application/json"
 
 
 @dataclass(frozen=True)

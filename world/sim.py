@@ -141,14 +141,6 @@ class Simulation:
                 rec.controller.measure(body.forward_speed, body.body.angular_velocity, dt)
         self.t = round(self.t + dt, 9)
 
-    def advance_to(self, target: float) -> int:
-        """Step until t >= target; returns the number of steps taken."""
-        steps = 0
-        while self.t < target - 1e-9:
-            self.step()
-            steps += 1
-        return steps
-
     # sensors -------------------------------------------------------------------------------
     def psd(self, robot_id: int) -> list[float]:
         rec = self.record(robot_id)
