@@ -25,7 +25,7 @@ OBSTACLE_M = 0.15
 MIN_OBSTACLE_M = 0.07
 THRESHOLD_DECAY = 0.85
 AVOID_CLUSTER_M = 0.35
-IN_CLUSTER_M = 0.22
+IN_CLUSTER_M = 0.30
 """A cube seen this close to the own cluster point is part of the cluster: leave it."""
 STRAIGHT_EVENT_M = 0.15
 CROSSING_S = 6.0

@@ -46,7 +46,7 @@ CLUSTER_BLOCKS_M = 0.45
 """Stalled this close to the cluster point: the cluster's cubes are too many to push on."""
 CONTACT_M = 0.06 + 0.025 + 0.005
 """Robot radius plus half a cube: the centre distance at which the robot touches the cube."""
-ADOPT_MARGIN = 1.3
+ADOPT_MARGIN = 1.1
 """A spot must be this much denser than the own cluster to be adopted (no dithering)."""
 POSSESSION_PSD_M = 0.18
 POSSESSION_SIGHT_M = 0.16

@@ -68,6 +68,10 @@ class Starter:
             log.info("robot %d: clustering stopped", self.devices.robot_id)
 
     async def _clustering(self) -> None:
+        # Behaviours live in simulated time: before the world's first tick (a world started
+        # paused) their sensor readings would depend on which other robots happened to have
+        # registered yet, and a seeded lockstep run would not repeat itself.
+        await self.devices.timer.started.wait()
         async with asyncio.TaskGroup() as tg:
             for coro in self.make_tasks():
                 tg.create_task(coro)

@@ -59,6 +59,10 @@ class WorldLink:
         self.world_up = asyncio.Event()
         self.registered = asyncio.Event()
         self.in_flight = 0
+        self._one_at_a_time = asyncio.Lock()
+        """Requests go to the world strictly one after another, in the order they were made:
+        the world then sees one robot's requests of a tick in the same order on every run,
+        whatever the network does to their replies, so a seeded lockstep run repeats itself."""
         self.idle = asyncio.Event()
         self.idle.set()
         self._token: zenoh.LivelinessToken | None = None
@@ -199,7 +203,8 @@ class WorldLink:
         self.in_flight += 1
         self.idle.clear()
         try:
-            return await query(self.session, key, payload, timeout=REQUEST_TIMEOUT_S)
+            async with self._one_at_a_time:
+                return await query(self.session, key, payload, timeout=REQUEST_TIMEOUT_S)
         finally:
             self.in_flight -= 1
             if self.in_flight == 0:

@@ -11,6 +11,8 @@ from world.errors import ScenarioError, read_json_object
 from world.model import NoiseModel, Pose, RobotModel, Scenario
 
 MAX_PLACEMENT_TRIES = 200_000
+DEFAULT_WALL_MARGIN_M = 0.15
+"""One robot length (EyeBot diameter plus a little): see `generate`."""
 
 
 def generate(
@@ -20,21 +22,29 @@ def generate(
     seed: int = 0,
     cube_size: float = 0.05,
     noise: NoiseModel | None = None,
+    wall_margin: float = DEFAULT_WALL_MARGIN_M,
 ) -> Scenario:
-    """Place `cubes` cubes uniformly at random without overlap, anywhere in the arena.
+    """Place `cubes` cubes uniformly at random without overlap, `wall_margin` off the walls.
 
-    Cubes may touch the walls, as the thesis' hardest case (chapter 8: cubes close to
-    walls are hard to collect); the only gap kept is the cube's own half diagonal, so a
-    rotated cube still fits inside.
+    A robot pushes a cube only from behind, so it can never bring back one lying closer to a
+    wall than its own diameter (thesis chapter 8: "the robots have trouble to cluster cubes
+    that are close to walls").  The default margin, one robot length, scatters the cubes
+    where a pusher can reach every side of them; `wall_margin=0` gives the thesis' hardest
+    case, cubes touching the walls (the cube's own half diagonal is always kept, so a
+    rotated cube still fits inside).
     """
     if cubes < 0:
         raise ScenarioError("the number of cubes cannot be negative")
+    if not (math.isfinite(wall_margin) and wall_margin >= 0):
+        raise ScenarioError(f"the wall margin must be a non-negative distance, not {wall_margin}")
     rng = np.random.default_rng(seed)
-    half_diag = cube_size * math.sqrt(2) / 2
+    half_diag = max(cube_size * math.sqrt(2) / 2, wall_margin)
     if width <= 2 * half_diag or height <= 2 * half_diag:
-        raise ScenarioError(f"arena {width}x{height} m is too small for a cube")
+        raise ScenarioError(
+            f"arena {width}x{height} m is too small for a cube {half_diag} m off the walls"
+        )
     placed: list[Pose] = []
-    min_gap = 2 * half_diag
+    min_gap = cube_size * math.sqrt(2)
     tries = 0
     while len(placed) < cubes:
         tries += 1

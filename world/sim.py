@@ -61,7 +61,6 @@ class Simulation:
     def __post_init__(self) -> None:
         self.arena = Arena(self.scenario)
         self.robots: dict[int, RobotRecord] = {}
-        self.rng = np.random.default_rng(np.random.SeedSequence([self.scenario.seed, 0xB0D1]))
 
     @property
     def noise(self) -> NoiseModel:
@@ -80,8 +79,13 @@ class Simulation:
         if pose is None:
             pose = self.scenario.robot_starts.get(robot_id)
         if pose is None:
+            # Seeded by the id, not drawn from one shared stream: a robot's start pose does
+            # not depend on the order in which the robots happened to register.
+            place = np.random.default_rng(
+                np.random.SeedSequence([self.scenario.seed, robot_id, 0x5AA7])
+            )
             pose = free_pose(
-                self.scenario.width, self.scenario.height, self._occupied(), self.model, self.rng
+                self.scenario.width, self.scenario.height, self._occupied(), self.model, place
             )
         self.arena.add_robot(robot_id, pose, self.model)
         rng = np.random.default_rng(np.random.SeedSequence([self.scenario.seed, robot_id]))
