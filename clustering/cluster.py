@@ -17,6 +17,10 @@ from robotics.runtime import Devices
 
 SCAN_HEADINGS_DEG = (-20.0, 0.0, 20.0)
 """The three images of a density estimate (6.2.2)."""
+MIN_RADIUS_M = 0.04
+"""Extent of a cluster of one cube (half its diagonal), the least a measurement gives."""
+CUBE_MARGIN_M = 0.04
+"""A cube's centre this far beyond the measured extent is no longer part of the cluster."""
 ADJUST_GAIN = 0.5
 """Share of the offset to the centre of density by which the origin moves per estimate."""
 
@@ -27,9 +31,26 @@ class ClusterPoint:
     density: float = 0.0
     adopted_at: float = 0.0
     """Simulated time at which this cluster point was first founded (for the age rule)."""
+    radius: float = MIN_RADIUS_M
+    """How far round the origin the cluster's cubes lie, as last measured (`Scan.spread`)."""
+
+    def holds(self, x: float, y: float) -> bool:
+        """Is a cube seen at (x, y) part of the own cluster, to be left where it is (6.2.5)?
+
+        Only within the cluster's measured extent: a cube lying a little apart, even close
+        to the cluster point, still gets pushed in, or a gap of one cube could stay for ever
+        between it and the cluster that every robot takes for its own."""
+        return self.known and math.hypot(x, y) < self.radius + CUBE_MARGIN_M
 
     async def adopt(
-        self, d: Devices, sir: SIR, gx: float, gy: float, density_value: float, founded_at: float
+        self,
+        d: Devices,
+        sir: SIR,
+        gx: float,
+        gy: float,
+        density_value: float,
+        founded_at: float,
+        radius: float | None = None,
     ) -> None:
         """Make global point (gx, gy) the new origin; the heading of the frame is kept."""
         state = await d.drive.state()
@@ -37,6 +58,12 @@ class ClusterPoint:
         await sir.poll()
         sir.cube = None
         self.known, self.density, self.adopted_at = True, density_value, founded_at
+        if radius is not None:
+            self.measured(radius)
+        d.telemetry.set_cluster_point((0.0, 0.0))  # the origin of the re-based frame
+
+    def measured(self, spread: float) -> None:
+        self.radius = max(MIN_RADIUS_M, spread)
 
     async def shift(self, d: Devices, sir: SIR, gx: float, gy: float) -> None:
         """Move the origin part of the way towards global point (gx, gy)."""
@@ -48,6 +75,8 @@ class Scan:
     density: float
     centre: tuple[float, float] | None
     """Centre of density in the robot's global frame."""
+    spread: float = 0.0
+    """Extent of the cubes round the centre of density (`DensityEstimate.spread`)."""
 
 
 async def scan_density(d: Devices, sir: SIR) -> Scan:
@@ -64,7 +93,7 @@ async def scan_density(d: Devices, sir: SIR) -> Scan:
     if est.centre is None:
         return Scan(est.density, None)
     pose = Pose2(state.x, state.y, state.theta_deg)
-    return Scan(est.density, pose.to_global(*est.centre))
+    return Scan(est.density, pose.to_global(*est.centre), est.spread)
 
 
 def angle_at_cube_deg(

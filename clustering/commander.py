@@ -39,9 +39,12 @@ class Commander:
 
     async def run(self) -> None:
         current = self.first
+        telemetry = getattr(self.devices, "telemetry", None)  # test doubles may have none
         try:
             while True:
                 self.status.behavior = self.behaviors[current].name
+                if telemetry is not None:
+                    telemetry.set_behavior(self.status.behavior)
                 # A behaviour's device calls fail once the world has gone away during it
                 # (WorldLink.behaviour_scope); test doubles without a link run unscoped.
                 link = getattr(self.devices, "link", None)
@@ -75,6 +78,8 @@ class Commander:
                     )
                 current = nxt
         finally:
+            if telemetry is not None:
+                telemetry.clear()
             with contextlib.suppress(RoboticsError, TimeoutError):
                 async with asyncio.timeout(2.0):
                     await self.devices.drive.stop()

@@ -12,6 +12,7 @@ import asyncio
 import json
 import logging
 import math
+import secrets
 import signal
 import sys
 import time
@@ -78,6 +79,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-noise", action="store_true", help="switch sensor and encoder noise off")
     p.add_argument("--quiet", action="store_true", help="do not echo the processes' logs")
     p.add_argument(
+        "--record", metavar="FILE.mcap", help="record the run (swarm-world --record) to this file"
+    )
+    p.add_argument("--view", action="store_true", help="also serve the browser viewer (swarm-view)")
+    p.add_argument(
+        "--view-port", type=int, default=8080, help="the viewer's HTTP port (default 8080)"
+    )
+    p.add_argument(
         "--robot-arg", action="append", default=[], metavar="ARG", help="extra swarm-robot argument"
     )
     p.add_argument(
@@ -108,7 +116,9 @@ class Progress:
 
 
 async def run(args: argparse.Namespace) -> int:
-    launcher = Launcher(echo=not args.quiet)
+    # A world name of its own: two demos on one machine (or a test beside a demo) never
+    # mix their keys, even if their Zenoh sessions ever meet.
+    launcher = Launcher(echo=not args.quiet, world_name=f"demo-{secrets.token_hex(3)}")
     keys = Keys(launcher.world_name)
     w, h = args.arena
     world_args = [
@@ -126,8 +136,14 @@ async def run(args: argparse.Namespace) -> int:
         launcher.admin_token,
         "--log-level",
         "WARNING",
+        # Generous: skipping a robot that was merely slow on a loaded machine would make a
+        # seeded run differ from the last one; a dead robot's token goes at once anyway.
+        "--straggler-timeout",
+        str(STRAGGLER_TIMEOUT_S),
+        "--paused",
         *(["--no-noise"] if args.no_noise else []),
         *(["--scenario", args.scenario] if args.scenario else []),
+        *(["--record", str(Path(args.record).resolve())] if args.record else []),
         *args.world_arg,
     ]
     progress = Progress()
@@ -139,6 +155,21 @@ async def run(args: argparse.Namespace) -> int:
     next_snap = args.snapshot_every or math.inf
     try:
         await launcher.start_world(world_args)
+        log.warning("world %r on %s", launcher.world_name, launcher.endpoint)
+        if args.view:
+            await launcher.spawn(
+                "viewer",
+                "viewer.cli",
+                [
+                    "--world",
+                    keys.world,
+                    "--connect",
+                    launcher.endpoint,
+                    "--port",
+                    str(args.view_port),
+                ],
+            )
+            sys.stderr.write(f"swarm-demo: viewer at http://127.0.0.1:{args.view_port}/\n")
         session = net.open_session(net.NetOptions(connect=(launcher.endpoint,)))
         sub = session.declare_subscriber(
             keys.metrics,
@@ -148,20 +179,15 @@ async def run(args: argparse.Namespace) -> int:
             keys.truth,
             net.to_loop(loop, lambda s: progress.set_truth(json.loads(s.payload.to_bytes()))),
         )
-        for rid in range(1, args.robots + 1):
-            await launcher.start_robot(
-                rid,
-                [
-                    "--strategy",
-                    args.strategy,
-                    "--autostart",
-                    "--seed",
-                    str(args.seed),
-                    "--log-level",
-                    "WARNING",
-                    *args.robot_arg,
-                ],
-            )
+        starting = asyncio.ensure_future(_start_robots(session, keys, launcher, args))
+        interrupted = asyncio.ensure_future(stop.wait())
+        await asyncio.wait({starting, interrupted}, return_when=asyncio.FIRST_COMPLETED)
+        interrupted.cancel()
+        if not starting.done():
+            starting.cancel()
+            return 130
+        starting.result()
+        await _admin(session, keys, launcher.admin_token, "resume")
         while not stop.is_set():
             progress.changed.clear()
             try:
@@ -216,6 +242,9 @@ async def run(args: argparse.Namespace) -> int:
         await launcher.shutdown()
 
 
+STRAGGLER_TIMEOUT_S = 15.0
+REGISTER_WAIT_S = 120.0
+"""Wall seconds a robot may take to start and register (generous: loaded machines)."""
 WALL_BAND_CUBES = 1.5
 """A cube whose centre is within 1.5 edges of a wall counts as against it (robots cannot get behind it)."""
 
@@ -231,6 +260,60 @@ def against_walls(truth: dict[str, Any]) -> int:
 def _numbered(path: str, t: float) -> str:
     p = Path(path)
     return str(p.with_name(f"{p.stem}-{int(t):05d}{p.suffix}"))
+
+
+async def _start_robots(
+    session: zenoh.Session, keys: Keys, launcher: Launcher, args: argparse.Namespace
+) -> None:
+    for rid in range(1, args.robots + 1):
+        await launcher.start_robot(
+            rid,
+            [
+                "--strategy",
+                args.strategy,
+                "--autostart",
+                "--seed",
+                str(args.seed),
+                "--log-level",
+                "WARNING",
+                *args.robot_arg,
+            ],
+        )
+        await _until_registered(session, keys, launcher, rid)
+
+
+async def _admin(session: zenoh.Session, keys: Keys, token: str, op: str) -> dict[str, Any]:
+    """An admin operation; asked again while the world is still starting and not answering."""
+    deadline = time.monotonic() + REGISTER_WAIT_S
+    while True:
+        replies = await net.query(session, keys.admin(op), dumps({"token": token}), timeout=10.0)
+        if replies and replies[0].ok is not None:
+            data: dict[str, Any] = json.loads(replies[0].ok.payload.to_bytes())
+            return data
+        if replies and replies[0].err is not None:
+            raise RuntimeError(f"the world refused admin {op}: {replies[0].err.payload.to_string()}")
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"the world did not answer admin {op}")
+        await asyncio.sleep(0.1)
+
+
+async def _until_registered(
+    session: zenoh.Session, keys: Keys, launcher: Launcher, robot_id: int
+) -> None:
+    """Wait until the world holds a live body for `robot_id`.
+
+    The world starts paused, and robots are started one at a time: bodies enter the
+    physics in id order and every robot's first tick is the same, so a seeded lockstep run
+    repeats itself exactly (thesis experiments, and the end-to-end test, rely on it)."""
+    deadline = time.monotonic() + REGISTER_WAIT_S
+    while time.monotonic() < deadline:
+        if f"robot {robot_id}" not in launcher.alive():
+            raise RuntimeError(f"robot {robot_id} exited before it registered")
+        status = await _admin(session, keys, launcher.admin_token, "status")
+        if any(r["id"] == robot_id and r["status"] == "alive" for r in status["robots"]):
+            return
+        await asyncio.sleep(0.05)
+    raise RuntimeError(f"robot {robot_id} did not register within {REGISTER_WAIT_S:.0f} s")
 
 
 async def _snapshot(session: zenoh.Session, keys: Keys, token: str, path: str) -> None:
@@ -264,7 +347,11 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 2
     logging.basicConfig(level="WARNING", format="%(asctime)s demo %(levelname)s %(message)s")
-    return asyncio.run(run(args))
+    try:
+        return asyncio.run(run(args))
+    except RuntimeError as exc:
+        print(f"swarm-demo: {exc}", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

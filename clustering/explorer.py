@@ -25,8 +25,6 @@ OBSTACLE_M = 0.15
 MIN_OBSTACLE_M = 0.07
 THRESHOLD_DECAY = 0.85
 AVOID_CLUSTER_M = 0.35
-IN_CLUSTER_M = 0.30
-"""A cube seen this close to the own cluster point is part of the cluster: leave it."""
 STRAIGHT_EVENT_M = 0.15
 CROSSING_S = 6.0
 TURN_STEP_DEG = 30.0
@@ -60,7 +58,7 @@ class Explorer(Behavior):
         cube = self.sir.cube
         if cube is None or cube.t < self.d.timer.now() - FRESH_S:
             return False
-        return not (self.cluster.known and math.hypot(cube.x, cube.y) < IN_CLUSTER_M)
+        return not self.cluster.holds(cube.x, cube.y)
 
     async def run(self) -> Result:
         d, sir = self.d, self.sir

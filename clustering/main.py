@@ -23,13 +23,14 @@ from clustering.behavior import Status
 from clustering.starter import Starter
 from clustering.strategies import STRATEGIES
 from clustering.ui import UI
+from robotics.autoid import AutoId, run_with_auto_id
 from robotics.errors import IdInUse, RegistrationError, ZenohUnreachable
-from robotics.radio import RadioConfig
+from robotics.radio import Radio, RadioConfig
 from robotics.runtime import CONNECT_TIMEOUT_S, Devices, RobotOptions, run_robot
 from world import net
 from world.argtypes import fraction, non_negative
 from world.errors import PayloadError
-from world.protocol import MAX_ROBOT_ID, get_str, loads
+from world.protocol import MAX_ROBOT_ID, get_float, get_str, loads
 
 log = logging.getLogger("swarm.robot")
 ADMIN_TOKEN_ENV = "SWARM_ADMIN_TOKEN"
@@ -44,6 +45,11 @@ def robot_id(text: str) -> int:
     if not 0 <= value <= MAX_ROBOT_ID:
         raise argparse.ArgumentTypeError(f"robot id must be in 0..{MAX_ROBOT_ID}")
     return value
+
+
+def robot_id_or_auto(text: str) -> int | None:
+    """`auto` (None): replicas of one container pick their own ids (robotics.autoid)."""
+    return None if text == "auto" else robot_id(text)
 
 
 def pose(text: str) -> tuple[float, float, float]:
@@ -64,9 +70,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--id",
-        type=robot_id,
+        type=robot_id_or_auto,
         required=True,
-        help=f"robot id, unique on the network (0..{MAX_ROBOT_ID})",
+        metavar="N|auto",
+        help=f"robot id, unique on the network (0..{MAX_ROBOT_ID}); auto: the lowest id "
+        "from 1 up that no live robot holds",
     )
     p.add_argument(
         "--strategy",
@@ -135,7 +143,10 @@ def program(
         shutdown = asyncio.Event()
         sub = devices.session.declare_subscriber(
             devices.keys.ctl(devices.robot_id),
-            net.to_loop(asyncio.get_running_loop(), lambda s: _on_ctl(s, ctl_token, shutdown)),
+            net.to_loop(
+                asyncio.get_running_loop(),
+                lambda s: _on_ctl(s, ctl_token, shutdown, devices.radio),
+            ),
         )
         if autostart:
             starter.start()
@@ -155,19 +166,22 @@ def program(
     return run
 
 
-def _on_ctl(sample: zenoh.Sample, token: str | None, shutdown: asyncio.Event) -> None:
+def _on_ctl(
+    sample: zenoh.Sample, token: str | None, shutdown: asyncio.Event, radio: Radio
+) -> None:
+    """`shutdown`, or `radio_loss` (a chaos harness' burst of interference); both need the token."""
     try:
         msg = loads(sample.payload.to_bytes(), 1024)
         given = get_str(msg, "token", max_len=256).encode("utf-8", "surrogatepass")
         expected = (token or "").encode("utf-8", "surrogatepass")
-        if (
-            get_str(msg, "op", choices=("shutdown",))
-            and token
-            and hmac.compare_digest(given, expected)
-        ):
+        op = get_str(msg, "op", choices=("shutdown", "radio_loss"))
+        if not (token and hmac.compare_digest(given, expected)):
+            log.warning("ignored a control message without the right token")
+        elif op == "shutdown":
             shutdown.set()
         else:
-            log.warning("ignored a control message without the right token")
+            radio.set_loss(get_float(msg, "loss", lo=0.0, hi=1.0))
+            log.warning("robot %d: radio loss now %.3f (operator)", radio.id, radio.config.loss)
     except PayloadError as exc:
         log.warning("ignored a malformed control message: %s", exc)
 
@@ -181,20 +195,23 @@ def _first_leaf(exc: BaseException) -> BaseException:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    label = "auto" if args.id is None else args.id
     logging.basicConfig(
-        level=args.log_level, format=f"%(asctime)s robot {args.id} %(levelname)s %(message)s"
+        level=args.log_level, format=f"%(asctime)s robot {label} %(levelname)s %(message)s"
     )
     opts = RobotOptions(
-        robot_id=args.id,
+        robot_id=0 if args.id is None else args.id,
         world=args.world,
         net=net.options_from_args(args),
         start_pose=args.pose,
         radio=RadioConfig(args.radio_loss, args.radio_latency, args.radio_range, args.seed),
         connect_timeout_s=args.connect_timeout,
+        auto_id=AutoId() if args.id is None else None,
     )
     token = args.ctl_token or os.environ.get(ADMIN_TOKEN_ENV)
     try:
-        asyncio.run(run_robot(opts, program(args.strategy, args.autostart, token)))
+        prog = program(args.strategy, args.autostart, token)
+        asyncio.run(run_with_auto_id(opts, lambda o: run_robot(o, prog)))
     except Exception as exc:
         leaf = _first_leaf(exc)
         for kind, code in (

@@ -81,7 +81,9 @@ class Pusher(Behavior):
         )
         if self._denser(scan.density):
             gx, gy = scan.centre or (cube.x, cube.y)
-            await self.cluster.adopt(self.d, self.sir, gx, gy, scan.density, self.d.timer.now())
+            await self.cluster.adopt(
+                self.d, self.sir, gx, gy, scan.density, self.d.timer.now(), scan.spread
+            )
             self.status.density = scan.density
             return Result.NEW_CLUSTER
         cube = await self._relocate()
@@ -226,6 +228,7 @@ class Pusher(Behavior):
             self.cluster.density = scan.density
             self.status.density = scan.density
             if scan.centre is not None and math.hypot(*scan.centre) < 0.3:
+                self.cluster.measured(scan.spread)
                 await self.cluster.shift(d, sir, *scan.centre)
         await motion.turn(
             d, sir, float(self.rng.choice([-1.0, 1.0])) * float(self.rng.uniform(120, 180))

@@ -21,6 +21,7 @@ from robotics.drive import DriveState
 from robotics.errors import WorldUnavailable
 from robotics.psds import PsdReading
 from robotics.runtime import Devices, until_world
+from robotics.telemetry import Detection
 
 PSD_PERIOD_S = 0.1
 CAMERA_PERIOD_S = 0.3
@@ -108,6 +109,8 @@ class SIR:
         self.drive = state
         self.frames += 1
         sighting = detect_cube(frame.image, self.tables, self.d.image_filter)
+        found = [] if sighting is None else [Detection(sighting.row, sighting.start, sighting.end)]
+        self.d.telemetry.set_detections(frame.t, found)
         if sighting is None:
             self.cube = None
             return None

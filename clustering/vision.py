@@ -183,6 +183,10 @@ class DensityEstimate:
     centre: tuple[float, float] | None
     """Centre of density as (forward, left) metres in the robot frame at heading 0; None if no
     cube is seen, or the densest image's cubes all lie beyond the calibrated rows."""
+    spread: float = 0.0
+    """Radius (m) round the centre that holds the densest image's cube footprint: twice the
+    weighted RMS distance of its floor points from the centre.  The robot takes it for the
+    size of the cluster it looks at (0.0 when `centre` is None)."""
 
 
 def density(
@@ -223,9 +227,27 @@ def density(
     forward, left = tables.locate(
         float(np.average(floor_rows, weights=weights)), float(np.average(cols, weights=weights))
     )
+    ahead, aside = _floor_points(tables, floor_rows, cols)
+    spread = 2.0 * math.sqrt(
+        float(np.average((ahead - forward) ** 2 + (aside - left) ** 2, weights=weights))
+    )
     turn = math.radians(headings_deg[densest])
     c, s = math.cos(turn), math.sin(turn)
-    return DensityEstimate(total, shares, densest, (c * forward - s * left, s * forward + c * left))
+    centre = (c * forward - s * left, s * forward + c * left)
+    return DensityEstimate(total, shares, densest, centre, spread if math.isfinite(spread) else 0.0)
+
+
+def _floor_points(
+    tables: DistanceTables, rows: npt.NDArray[np.intp], cols: npt.NDArray[np.intp]
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """`DistanceTables.locate` for many whole pixels at once: (forward, left) arrays."""
+    offset = (tables.image_width - 1) / 2.0 - cols
+    factor = np.where(
+        offset > 0, np.asarray(tables.y_factor)[rows], np.asarray(tables.y_factor_minus)[rows]
+    )
+    return np.asarray(tables.row2meter, dtype=np.float64)[rows], (offset * factor).astype(
+        np.float64
+    )
 
 
 def _footprint_rows(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.intp]:

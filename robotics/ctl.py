@@ -12,7 +12,9 @@ from typing import Any
 
 import zenoh
 
+from robotics import watch
 from world import net
+from world.argtypes import positive
 from world.errors import PayloadError
 from world.protocol import Keys, dumps, robot_id_from_key
 
@@ -39,6 +41,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     w.add_argument("op", choices=("status", "pause", "resume", "speed", "snapshot", "checkpoint"))
     w.add_argument("value", nargs="?", help="speed factor, or the snapshot/checkpoint path")
+    pw = sub.add_parser("watch", help="print a progress line every SIM_SECONDS, and events")
+    pw.add_argument(
+        "--every",
+        type=positive,
+        default=10.0,
+        metavar="SIM_SECONDS",
+        help="simulated seconds between progress lines (default 10)",
+    )
+    pw.add_argument(
+        "--snapshot",
+        metavar="PNG",
+        help="also have the world write this PNG at every line, on its host (needs the token)",
+    )
     return p
 
 
@@ -103,6 +118,10 @@ async def run(args: argparse.Namespace) -> int:
     session = net.open_session(net.options_from_args(args))
     try:
         await asyncio.sleep(0.3)  # let the session find its peers
+        if args.command == "watch":
+            return await watch.run(
+                session, keys, every=args.every, token=token, snapshot=args.snapshot, out=sys.stdout
+            )
         if args.command == "list":
             for r in await list_robots(session, keys):
                 lcd = " | ".join(line for line in r["lcd"] if line)

@@ -61,10 +61,15 @@ class Launcher:
         env.setdefault("PYTHONUNBUFFERED", "1")
         return env
 
-    async def spawn(self, name: str, module: str, args: Sequence[str]) -> Child:
+    async def spawn(
+        self, name: str, module: str, args: Sequence[str], prefix: Sequence[str] = ()
+    ) -> Child:
+        """Start `python -m module args`; `prefix` runs it through a wrapper that execs it
+        (`ip netns exec NS`), so the pid is still the Python process's."""
         if name in self.children and self.children[name].process.returncode is None:
             raise ValueError(f"{name} is already running")
         proc = await asyncio.create_subprocess_exec(
+            *prefix,
             sys.executable,
             "-m",
             module,

@@ -16,7 +16,7 @@ import itertools
 import logging
 import math
 from collections import Counter, deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -86,6 +86,12 @@ class Radio:
         self._arrived = asyncio.Event()
         self._distances: dict[tuple[int, int], float] = {}
         self._declared: list[Any] = []
+
+    def set_loss(self, loss: float) -> None:
+        """Change the channel's loss while running: an operator's burst of interference."""
+        if not 0.0 <= loss <= 1.0:
+            raise ValueError(f"radio loss must be in [0, 1], not {loss}")
+        self.config = replace(self.config, loss=loss)
 
     def declare(self) -> None:
         loop = asyncio.get_running_loop()

@@ -16,10 +16,12 @@ import signal
 import time
 from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import AsyncExitStack, asynccontextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import zenoh
 
+from robotics.autoid import AutoId
 from robotics.camera import Camera
 from robotics.drive import Drive
 from robotics.errors import RoboticsError, WorldUnavailable, ZenohUnreachable
@@ -29,6 +31,7 @@ from robotics.lcd import LCD
 from robotics.link import WorldLink
 from robotics.psds import PSDs
 from robotics.radio import Radio, RadioConfig
+from robotics.telemetry import Telemetry
 from robotics.timer import Timer
 from world.net import NetOptions, open_session
 from world.protocol import Keys
@@ -47,6 +50,8 @@ class RobotOptions:
     start_pose: tuple[float, float, float] | None = None
     radio: RadioConfig = field(default_factory=RadioConfig)
     connect_timeout_s: float = CONNECT_TIMEOUT_S
+    auto_id: AutoId | None = None
+    """`--id auto`: pick the lowest free id once connected (robot_id is then ignored)."""
 
 
 @dataclass
@@ -65,6 +70,7 @@ class Devices:
     lcd: LCD
     keyboard: Keyboard
     image_filter: ImageFilter
+    telemetry: Telemetry
 
 
 async def connect(opts: NetOptions, timeout: float) -> zenoh.Session:
@@ -103,6 +109,8 @@ async def open_devices(opts: RobotOptions) -> AsyncIterator[Devices]:
         session = await connect(opts.net, opts.connect_timeout_s)
         stack.callback(session.close)
         keys = Keys(opts.world)
+        if opts.auto_id is not None:
+            opts = replace(opts, robot_id=await opts.auto_id.pick(session, keys))
         link = WorldLink(session, keys, opts.robot_id, opts.start_pose)
         await link.ensure_id_free()
         link.declare()
@@ -118,6 +126,8 @@ async def open_devices(opts: RobotOptions) -> AsyncIterator[Devices]:
         stack.callback(keyboard.close)
         drive = Drive(link, timer)
         stack.push_async_callback(_stop_motors, drive)
+        telemetry = Telemetry(session, keys, opts.robot_id, timer)
+        stack.callback(telemetry.close)
         yield Devices(
             opts.robot_id,
             session,
@@ -131,6 +141,7 @@ async def open_devices(opts: RobotOptions) -> AsyncIterator[Devices]:
             LCD(session, keys, opts.robot_id, timer),
             keyboard,
             ImageFilter(),
+            telemetry,
         )
 
 
@@ -148,6 +159,7 @@ async def run_robot(opts: RobotOptions, program: Callable[[Devices], Awaitable[N
     assert main is not None
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, main.cancel)
+    loop.add_signal_handler(signal.SIGUSR1, _log_tasks)
     try:
         async with open_devices(opts) as devices:
             try:
@@ -160,10 +172,27 @@ async def run_robot(opts: RobotOptions, program: Callable[[Devices], Awaitable[N
             except* _ProgramFinished:
                 pass
     except asyncio.CancelledError:
-        log.info("robot %d: stopping on signal", opts.robot_id)
+        robot_id = opts.auto_id.chosen if opts.auto_id is not None else opts.robot_id
+        log.info("robot %s: stopping on signal", robot_id)
     finally:
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1):
             loop.remove_signal_handler(sig)
+
+
+def _log_tasks() -> None:
+    """SIGUSR1: log where every task of the robot waits (`kill -USR1 <pid>` on a stuck robot).
+
+    Each task's chain of awaited coroutines is followed to the innermost one, which
+    `Task.print_stack` does not do for a suspended task."""
+    for task in asyncio.all_tasks():
+        frames: list[str] = []
+        coro: Any = task.get_coro()
+        while coro is not None and len(frames) < 20:
+            frame = getattr(coro, "cr_frame", None) or getattr(coro, "gi_frame", None)
+            if frame is not None:
+                frames.append(f"{frame.f_code.co_filename}:{frame.f_lineno} {frame.f_code.co_name}")
+            coro = getattr(coro, "cr_await", None) or getattr(coro, "gi_yieldfrom", None)
+        log.warning("task %s waits in:\n  %s", task.get_name(), "\n  ".join(frames))
 
 
 class _ProgramFinished(Exception):

@@ -48,3 +48,21 @@ def arena_size(text: str) -> tuple[float, float]:
     if not (0.3 <= w <= 100 and 0.3 <= h <= 100):
         raise argparse.ArgumentTypeError("arena sides must be between 0.3 and 100 m")
     return w, h
+
+
+ENDPOINT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws", "unixsock-stream")
+
+
+def endpoint(text: str) -> str:
+    """A Zenoh locator such as tcp/0.0.0.0:7447: a known protocol, a host and a port."""
+    proto, sep, address = text.partition("/")
+    if not sep or proto not in ENDPOINT_PROTOCOLS or not address:
+        raise argparse.ArgumentTypeError(
+            f"endpoint must look like tcp/HOST:PORT ({', '.join(ENDPOINT_PROTOCOLS)}), not {text!r}"
+        )
+    if proto == "unixsock-stream":
+        return text
+    host, colon, port = address.split("#", 1)[0].rpartition(":")
+    if not colon or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"endpoint {text!r} needs HOST:PORT with a port 0..65535")
+    return text

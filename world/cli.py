@@ -11,7 +11,7 @@ import signal
 import sys
 
 from world import checkpoint, net, scenario
-from world.argtypes import arena_size, positive
+from world.argtypes import arena_size, non_negative, positive
 from world.errors import WorldError
 from world.model import NoiseModel
 from world.protocol import Keys
@@ -50,6 +50,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=0, help="seed for cube placement, spawn poses and noise"
     )
     g.add_argument(
+        "--wall-margin",
+        type=non_negative,
+        default=scenario.DEFAULT_WALL_MARGIN_M,
+        metavar="M",
+        help="keep placed cubes this far off the walls "
+        f"(default {scenario.DEFAULT_WALL_MARGIN_M}; 0: cubes may touch the walls)",
+    )
+    g.add_argument(
         "--no-noise", action="store_true", help="switch every sensor and encoder noise off"
     )
     g.add_argument("--resume", metavar="FILE", help="restart from a checkpoint file")
@@ -66,6 +74,11 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive,
         default=1.0,
         help="realtime speed factor; in lockstep, the pace of an empty world (default 1)",
+    )
+    c.add_argument(
+        "--paused",
+        action="store_true",
+        help="start with the clock paused until an admin resume (swarm-ctl world resume)",
     )
     c.add_argument(
         "--straggler-timeout",
@@ -114,6 +127,12 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument(
         "--snapshot-at-exit", metavar="PNG", help="write a top-down PNG when the world stops"
     )
+    o.add_argument(
+        "--record",
+        metavar="FILE.mcap",
+        help="record truth, metrics, events, LCDs and robot status to an MCAP file "
+        "(replay: swarm-view --replay, swarm-replay)",
+    )
     o.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     net.add_arguments(p, listen_default=(net.DEFAULT_ENDPOINT,), connect_default=())
     return p
@@ -129,7 +148,7 @@ def build_simulation(args: argparse.Namespace) -> Simulation:
         scen = scenario.load(args.scenario)
     else:
         w, h = args.arena
-        scen = scenario.generate(w, h, args.cubes, args.seed)
+        scen = scenario.generate(w, h, args.cubes, args.seed, wall_margin=args.wall_margin)
     if args.no_noise:
         scen = scen.with_noise(NoiseModel.off())
     return Simulation(scen)
@@ -167,6 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         remove_dead=args.remove_dead,
         snapshot_at_exit=args.snapshot_at_exit,
         stop_after_sim=args.stop_after,
+        start_paused=args.paused,
     )
     try:
         session = net.open_session(net.options_from_args(args))
@@ -174,14 +194,23 @@ def main(argv: list[str] | None = None) -> int:
         print(f"swarm-world: cannot open the Zenoh session: {exc}", file=sys.stderr)
         return 3
     try:
-        asyncio.run(serve(sim, Keys(args.world), session, config))
+        asyncio.run(serve(sim, Keys(args.world), session, config, args.record))
     finally:
         session.close()
     return 0
 
 
-async def serve(sim: Simulation, keys: Keys, session: object, config: WorldConfig) -> None:
+async def serve(
+    sim: Simulation, keys: Keys, session: object, config: WorldConfig, record: str | None = None
+) -> None:
     server = WorldServer(sim, keys, session, config)  # type: ignore[arg-type]
+    recorder = None
+    if record:
+        from viewer.recording import Recorder  # only worlds that record need mcap
+
+        recorder = Recorder(record, keys.world)
+        server.taps.append(recorder.tap)
+        recorder.subscribe(session, keys)  # type: ignore[arg-type]
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, server.stop)
@@ -193,6 +222,8 @@ async def serve(sim: Simulation, keys: Keys, session: object, config: WorldConfi
         if watcher is not None:
             watcher.cancel()
         server.close()
+        if recorder is not None:
+            recorder.close()
 
 
 async def _watch_parent(parent: int, server: WorldServer) -> None:

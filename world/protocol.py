@@ -55,6 +55,10 @@ class Keys:
     def events(self) -> str:
         return f"{self.root}/observe/events"
 
+    def camera_view(self, robot_id: int | str) -> str:
+        """Query: the latest frames the world rendered for a robot's camera (observers only)."""
+        return f"{self.root}/observe/camera/{robot_id}"
+
     # the radio channel model (read by the Radio device to judge range, not by behaviours)
     @property
     def links(self) -> str:
@@ -92,6 +96,10 @@ class Keys:
 
     def key(self, robot_id: int | str) -> str:
         return f"{self.robot(robot_id)}/key"
+
+    def status(self, robot_id: int | str) -> str:
+        """Robot telemetry for observers: behaviour, cluster point, detections (never sensing)."""
+        return f"{self.robot(robot_id)}/status"
 
     def ctl(self, robot_id: int | str) -> str:
         """Operator control of a robot process (graceful shutdown), with the admin token."""

@@ -14,11 +14,13 @@ import logging
 import math
 import secrets
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import zenoh
 
 from world import checkpoint, protocol, scenario, snapshot
@@ -34,6 +36,12 @@ JSON = zenoh.Encoding.APPLICATION_JSON
 MASS_DROP_WINDOW_S = 0.5
 MASS_DROP_HOLD_S = 30.0
 QUERY_RATE_PER_ROBOT = 2000.0
+CAMERA_VIEW_FRAMES = 16
+"""Latest camera frames kept per robot for `observe/camera/<id>` (never rendered for it)."""
+CAMERA_VIEW_RATE = 30.0
+"""`observe/camera/*` queries per wall second, all observers together."""
+Tap = Callable[[str, dict[str, Any]], None]
+"""An in-process observer (a recorder): called with ("truth" | "metrics" | "event", message)."""
 
 
 @dataclass(frozen=True)
@@ -53,6 +61,8 @@ class WorldConfig:
     remove_grace_s: float = 2.0
     snapshot_at_exit: str | None = None
     stop_after_sim: float | None = None
+    start_paused: bool = False
+    """Hold the clock at its start until an admin `resume`: robots can all register first."""
 
 
 class WorldServer:
@@ -61,7 +71,6 @@ class WorldServer:
     def __init__(self, sim: Simulation, keys: Keys, session: zenoh.Session, config: WorldConfig):
         self.sim, self.keys, self.session, self.config = sim, keys, session, config
         self.speed = config.speed
-        self.paused = False
         self.seq = 0
         self.live_tokens: set[int] = set()
         self.stragglers: set[int] = set()
@@ -71,7 +80,8 @@ class WorldServer:
         self._expected: set[int] = set()
         self._barrier = asyncio.Event()
         self._unpaused = asyncio.Event()
-        self._unpaused.set()
+        if not config.start_paused:
+            self._unpaused.set()
         self._stop = asyncio.Event()
         self._rate: dict[int, TokenBucket] = {}
         self._recent_drops: list[float] = []
@@ -84,6 +94,9 @@ class WorldServer:
         self._next_checkpoint = sim.t + (config.checkpoint_every or math.inf)
         self._rebase = True
         self._declared: list[Any] = []
+        self._frames: dict[int, deque[tuple[float, np.ndarray]]] = {}
+        self._camera_view_rate = TokenBucket(CAMERA_VIEW_RATE, CAMERA_VIEW_RATE)
+        self.taps: list[Tap] = []
 
     # set-up ----------------------------------------------------------------------------------
     def declare(self, loop: asyncio.AbstractEventLoop) -> None:
@@ -110,6 +123,10 @@ class WorldServer:
                 to_loop(loop, self._guarded("sensor", self._on_sensor)),
             ),
             q(f"{k.root}/admin/*", to_loop(loop, self._guarded("admin", self._on_admin))),
+            q(
+                k.camera_view("*"),
+                to_loop(loop, self._guarded("observe", self._on_camera_view)),
+            ),
             s.declare_subscriber(f"{k.root}/robot/*/ack", to_loop(loop, self._on_ack)),
             s.liveliness().declare_subscriber(
                 f"{k.root}/alive/*", to_loop(loop, self._on_token), history=True
@@ -234,14 +251,28 @@ class WorldServer:
         t = self.sim.t
         if t >= self._next_truth - 1e-9:
             self._next_truth = t + 1.0 / self.config.truth_hz
-            self._pub_truth.put(dumps(self.sim.truth()))
-            self._pub_metrics.put(dumps(self.metrics()))
+            self._observe()
         if t >= self._next_links - 1e-9:
             self._next_links = t + 1.0 / self.config.links_hz
             self._pub_links.put(dumps(self.links()))
         if t >= self._next_checkpoint - 1e-9 and self.config.checkpoint_path:
             self._next_checkpoint = t + (self.config.checkpoint_every or math.inf)
             checkpoint.save(self.sim, self.config.checkpoint_path)
+
+    def _observe(self) -> None:
+        truth, metrics = self.sim.truth(), self.metrics()
+        self._pub_truth.put(dumps(truth))
+        self._pub_metrics.put(dumps(metrics))
+        self._tap("truth", truth)
+        self._tap("metrics", metrics)
+
+    def _tap(self, kind: str, msg: dict[str, Any]) -> None:
+        for tap in list(self.taps):
+            try:
+                tap(kind, msg)
+            except Exception:  # a failing recorder (disk full) must not stop the world
+                log.exception("observer tap failed; detaching it")
+                self.taps.remove(tap)
 
     def _publish_clock(self) -> None:
         self._pub_clock.put(
@@ -260,6 +291,7 @@ class WorldServer:
         )
 
     def _finish(self) -> None:
+        self._observe()  # the final state, for observers and recorders
         if self.config.snapshot_at_exit:
             snapshot.write_png(self.sim.truth(), self.config.snapshot_at_exit)
         if self.config.checkpoint_path:
@@ -308,6 +340,7 @@ class WorldServer:
             msg["detail"] = detail
         with contextlib.suppress(zenoh.ZError, AttributeError):
             self._pub_events.put(dumps(msg))
+        self._tap("event", msg)
 
     # listeners -------------------------------------------------------------------------------
     def _guarded(
@@ -466,6 +499,7 @@ class WorldServer:
         t = self.sim.t
         if name == "camera":
             frame = self.sim.camera_frame(rid)
+            self._frames.setdefault(rid, deque(maxlen=CAMERA_VIEW_FRAMES)).append((t, frame))
             meta = {"t": t, "shape": list(frame.shape), "dtype": "uint8", "format": "rgb"}
             return frame.tobytes(), dumps(meta)
         if name == "psd":
@@ -487,6 +521,21 @@ class WorldServer:
             }
         )
         return state
+
+    def _on_camera_view(self, query: zenoh.Query) -> tuple[bytes, bytes]:
+        """Observers only: a frame this robot's camera already took (the one at `t` if still
+        kept, else the latest), so a viewer shows what SIR saw at no rendering cost."""
+        rid = protocol.robot_id_from_key(str(query.key_expr), "camera")
+        msg = self._payload(query, 256)
+        if not self._camera_view_rate.allow():
+            raise PayloadError(f"observe/camera exceeds {CAMERA_VIEW_RATE:.0f} queries/s")
+        frames = self._frames.get(rid)
+        if rid not in self.sim.robots or not frames:
+            raise WorldError(f"robot {rid} has no camera frame yet")
+        wanted = get_float(msg, "t", lo=0.0, hi=1e12) if msg.get("t") is not None else None
+        t, frame = next(((ft, f) for ft, f in frames if ft == wanted), frames[-1])
+        meta = {"t": t, "id": rid, "shape": list(frame.shape), "dtype": "uint8", "format": "rgb"}
+        return frame.tobytes(), dumps(meta)
 
     def _on_ack(self, sample: zenoh.Sample) -> None:
         try:
@@ -561,6 +610,7 @@ class WorldServer:
                 self._schedule_removal(rid)
                 return
             self.sim.remove(rid)
+            self._frames.pop(rid, None)
             self.event("robot_removed", rid)
 
         old = self._removals.pop(rid, None)

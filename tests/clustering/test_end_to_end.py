@@ -1,9 +1,9 @@
 """`swarm-demo` end to end: a world and two robot processes, lockstep, strategy implicit.
 
-The issue asks for a seeded run that must end in one cluster. The behaviours do not yet
-do that reliably (see README, "Clustering"), so this test holds what is reliable today:
-the demo runs the whole pipeline, its report has every field with consistent values, its
-exit status says whether the cubes clustered, and the robots really build a cluster.
+The issue's CI run: seeded, on a small arena, and it must end in one cluster.  A seeded
+lockstep demo repeats itself exactly (the world starts paused, robots join one by one,
+each robot's world requests go one at a time), so the run below is the same on every
+machine like this one; a second test checks that repeatability directly.
 """
 
 from __future__ import annotations
@@ -12,13 +12,17 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from tests.robotics.support import child_env
 
 SCENARIO = Path(__file__).parent / "data" / "small_arena.json"
-LIMIT_SIM_S = 600
+LIMIT_SIM_S = 900
+"""The run clusters at 354 simulated seconds; the limit leaves room, it is not a target."""
+REPEAT_SIM_S = 120
+"""Long enough for both robots to push cubes about, so any divergence would show."""
 REPORT_FIELDS = {
     "clustered",
     "time_to_single_cluster_s",
@@ -37,10 +41,8 @@ REPORT_FIELDS = {
 }
 
 
-@pytest.mark.slow
-@pytest.mark.timeout(600)
-def test_swarm_demo_runs_two_robots_and_reports(tmp_path: Path) -> None:
-    report, snapshot = tmp_path / "report.json", tmp_path / "arena.png"
+def run_demo(tmp_path: Path, limit_sim_s: float, name: str) -> tuple[dict[str, Any], int]:
+    report, snapshot = tmp_path / f"{name}.json", tmp_path / f"{name}.png"
     done = subprocess.run(
         [
             sys.executable,
@@ -58,7 +60,7 @@ def test_swarm_demo_runs_two_robots_and_reports(tmp_path: Path) -> None:
             "lockstep",
             "--quiet",
             "--timeout-sim",
-            str(LIMIT_SIM_S),
+            str(limit_sim_s),
             "--report",
             str(report),
             "--snapshot",
@@ -67,22 +69,35 @@ def test_swarm_demo_runs_two_robots_and_reports(tmp_path: Path) -> None:
         env=child_env(),
         capture_output=True,
         text=True,
-        timeout=540,
+        timeout=900,
         check=False,
     )
     assert report.exists(), done.stderr[-2000:]
-    result = json.loads(report.read_text())
+    assert snapshot.stat().st_size > 1000
+    result: dict[str, Any] = json.loads(report.read_text())
+    return result, done.returncode
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1000)
+def test_two_robots_push_five_cubes_into_one_cluster(tmp_path: Path) -> None:
+    result, returncode = run_demo(tmp_path, LIMIT_SIM_S, "run")
     assert result.keys() >= REPORT_FIELDS
-    assert done.returncode == (0 if result["clustered"] else 1), result
     assert result["cubes"] == 5 and len(result["final_cubes"]) == 5
     assert result["robots_started"] == 2 and result["robots_alive_end"] == 2
     assert result["strategy"] == "implicit" and result["seed"] == 4
-    if result["clustered"]:
-        assert (
-            result["clusters"] == 1 and result["time_to_single_cluster_s"] <= result["sim_time_s"]
-        )
-    else:
-        assert result["sim_time_s"] >= LIMIT_SIM_S and result["time_to_single_cluster_s"] is None
-    # The scenario starts with five separate cubes: the robots pushed some together.
-    assert result["largest_cluster"] >= 2 and result["clusters"] < 5
-    assert snapshot.stat().st_size > 1000
+    assert result["clustered"], result
+    assert returncode == 0
+    assert result["clusters"] == 1 and result["largest_cluster"] == 5
+    assert result["time_to_single_cluster_s"] == result["sim_time_s"] < LIMIT_SIM_S
+    assert result["time_to_90pct_s"] <= result["time_to_single_cluster_s"]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1000)
+def test_a_seeded_lockstep_run_repeats_itself(tmp_path: Path) -> None:
+    first, code = run_demo(tmp_path, REPEAT_SIM_S, "first")
+    second, _ = run_demo(tmp_path, REPEAT_SIM_S, "second")
+    assert code == 1 and not first["clustered"]  # too short to finish: the limit's exit code
+    assert first["sim_time_s"] >= REPEAT_SIM_S
+    assert first["final_cubes"] == second["final_cubes"]

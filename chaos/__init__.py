@@ -1,0 +1,1 @@
+"""Chaos harness: faults on real processes and real networks, timed by an observer."""

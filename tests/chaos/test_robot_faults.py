@@ -1,0 +1,82 @@
+"""Robot faults on one host: kill -9 of half the swarm, robots added mid-run, a hang.
+
+Each test runs the real harness: a router, a world and robot processes on the small
+arena, lockstep clock, fixed seeds; faults fire at simulated times and every wait is on
+an observed event with a timeout that fails the test.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from chaos import schedule
+from chaos.harness import run
+from chaos.schedule import FaultSpec
+from tests.chaos.conftest import show, small_config
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
+JOIN_TARGET_S = 2.0
+JOIN_LIMIT_S = 6.0
+"""The target is 2 s; a loaded 2-core CI machine gets this margin (the figure is printed)."""
+
+
+def invariants_held(rep: dict[str, Any]) -> None:
+    for name in ("cubes_unchanged", "cubes_inside_arena"):
+        check = rep["invariants"][name]
+        assert check["ok"] and check["checked"] > 0, (name, check)
+    for name in ("dead_bodies_inert", "inert_not_self_propelled"):
+        assert rep["invariants"][name]["ok"], rep["invariants"][name]
+    assert rep["cubes_start"] == rep["cubes_end"] == 5
+
+
+async def test_killing_half_the_robots_leaves_the_rest_working() -> None:
+    faults = schedule.random_schedule(
+        np.random.default_rng(7), {schedule.KILL_ROBOT: 2}, window=(5.0, 25.0)
+    )
+    rep = await run(
+        small_config(faults, robots=4, until="clustered", timeout_sim=90.0, timeout_wall=180.0)
+    )
+    show(rep)
+    kills = [f for f in rep["faults"] if f["kind"] == "kill_robot"]
+    assert len(kills) == 2 and all(f["ok"] for f in kills), kills
+    assert all(f["detected_after_s"] < 1.0 for f in kills), "body inert within a second"
+    assert rep["robots_killed"] == 2 and rep["robots_alive_end"] == 2
+    invariants_held(rep)
+    assert rep["invariants"]["dead_bodies_inert"]["checked"] > 0
+    assert rep["invariants"]["inert_not_self_propelled"]["checked"] > 0
+    # Finishing the clustering is not reliable within this budget yet (README, "Chaos"):
+    # the two survivors must have kept working, driving about the arena after the kills.
+    killed = {f["target"] for f in kills}
+    survivors = {int(r): m for r, m in rep["travel_m"].items() if int(r) not in killed}
+    assert len(survivors) == 2 and all(m >= 1.0 for m in survivors.values()), rep["travel_m"]
+    print(
+        f"clustered: {rep['clustered']} (t={rep['time_to_single_cluster_s']}), largest "
+        f"{rep['largest_cluster']}/5, clusters {rep['clusters']}, travel {rep['travel_m']}"
+    )
+
+
+async def test_a_robot_added_mid_run_joins_and_takes_part() -> None:
+    rep = await run(small_config([FaultSpec(schedule.ADD_ROBOT, 5.0)]))
+    show(rep)
+    (add,) = rep["faults"]
+    assert add["ok"], add
+    print(f"join time {add['detected_after_s']:.3f} s (target {JOIN_TARGET_S} s)")
+    assert add["detected_after_s"] < JOIN_LIMIT_S, add
+    assert rep["robots_started"] == 3 and rep["robots_alive_end"] == 3
+    invariants_held(rep)
+
+
+async def test_a_hung_robot_is_skipped_then_rejoins() -> None:
+    rep = await run(small_config([FaultSpec(schedule.HANG_ROBOT, 5.0, robot=2, duration=2.5)]))
+    show(rep)
+    (hang,) = rep["faults"]
+    assert hang["ok"], hang
+    assert hang["detail"]["noticed_as"] == "straggler"
+    assert 0.9 <= hang["detected_after_s"] < 2.5, "after the 1 s straggler timeout"
+    assert hang["detail"]["sim_s_advanced_while_hung"] > 0, "the world kept advancing"
+    assert hang["detail"]["rejoined_as"] in ("straggler_rejoined", "robot_reclaimed")
+    assert rep["robots_alive_end"] == 2
+    invariants_held(rep)
