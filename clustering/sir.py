@@ -98,7 +98,7 @@ class SIR:
     async def fresh(self) -> None:
         """Wait for SIR's next reading; read now if the SIR task has not delivered one in time."""
         try:
-            await self.d.timer.wait_for(self._updated.wait(), FRESH_TIMEOUT_S)
+            await self.d.timer.wait_for(self._updated.wait(), FRESH_TIMEOUT_S, late_is_timeout=True)
         except TimeoutError:
             await self.poll()
 

@@ -102,7 +102,7 @@ class Timer:
     async def sleep_until(self, deadline: float) -> None:
         if not math.isfinite(deadline):
             raise ValueError(f"cannot sleep until {deadline}")
-        deadline = math.ceil(deadline / RESOLUTION_S - 1e-9) * RESOLUTION_S
+        deadline = self._on_grid(deadline)
         loop = asyncio.get_running_loop()
         fut: asyncio.Future[None] = loop.create_future()
         heapq.heappush(self._sleepers, (deadline, next(self._order), fut))
@@ -115,18 +115,34 @@ class Timer:
             if handle is not None:
                 handle.cancel()
 
-    async def wait_for(self, aw: Any, timeout: float) -> Any:
-        """Await `aw` for at most `timeout` simulated seconds; TimeoutError after that."""
+    async def wait_for(self, aw: Any, timeout: float, late_is_timeout: bool = False) -> Any:
+        """Await `aw` for at most `timeout` simulated seconds; TimeoutError after that.
+
+        With `late_is_timeout`, an `aw` that finished only at the deadline's tick counts as
+        timed out even if the event loop got to it before the sleeper: in lockstep both wake
+        in one tick, in an order that network timing decides, and a caller whose next request
+        depends on which came first would make a seeded run diverge.  Leave it off where the
+        result must not be lost (a key press)."""
         task = asyncio.ensure_future(aw)
-        sleeper = asyncio.ensure_future(self.sleep(timeout))
+        finished_at: list[float] = []
+        task.add_done_callback(lambda _: finished_at.append(self.now()))
+        deadline = self._on_grid(self.now() + max(timeout, 1e-6))
+        sleeper = asyncio.ensure_future(self.sleep_until(deadline))
         try:
             await asyncio.wait({task, sleeper}, return_when=asyncio.FIRST_COMPLETED)
         finally:
             sleeper.cancel()
         if task.done():
-            return task.result()
+            # Its done callback may not have run yet: then it finished just now.
+            at = finished_at[0] if finished_at else self.now()
+            if not late_is_timeout or at < deadline - 1e-9:
+                return task.result()
         task.cancel()
         raise TimeoutError(f"nothing within {timeout} simulated seconds")
+
+    @staticmethod
+    def _on_grid(t: float) -> float:
+        return math.ceil(t / RESOLUTION_S - 1e-9) * RESOLUTION_S
 
     def hold(self, until: float) -> None:
         """Keep the world from skipping past `until` (an outgoing radio delivery)."""
