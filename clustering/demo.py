@@ -291,7 +291,9 @@ async def _admin(session: zenoh.Session, keys: Keys, token: str, op: str) -> dic
             data: dict[str, Any] = json.loads(replies[0].ok.payload.to_bytes())
             return data
         if replies and replies[0].err is not None:
-            raise RuntimeError(f"the world refused admin {op}: {replies[0].err.payload.to_string()}")
+            raise RuntimeError(
+                f"the world refused admin {op}: {replies[0].err.payload.to_string()}"
+            )
         if time.monotonic() > deadline:
             raise RuntimeError(f"the world did not answer admin {op}")
         await asyncio.sleep(0.1)

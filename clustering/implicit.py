@@ -31,8 +31,8 @@ def transition(current: str, result: Result) -> str:
     return "explore"
 
 
-def implicit_tasks(devices: Devices, status: Status) -> list[Coroutine[Any, Any, None]]:
-    rng = np.random.default_rng(np.random.SeedSequence([devices.robot_id, 0xC1]))
+def implicit_tasks(devices: Devices, status: Status, seed: int) -> list[Coroutine[Any, Any, None]]:
+    rng = np.random.default_rng(np.random.SeedSequence([seed, devices.robot_id, 0xC1]))
     sir = SIR(devices, default_tables())
     cluster = ClusterPoint()
     behaviors = {

@@ -132,13 +132,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def program(
-    strategy: str, autostart: bool, ctl_token: str | None
+    strategy: str, autostart: bool, ctl_token: str | None, seed: int = 0
 ) -> Callable[[Devices], Awaitable[None]]:
     """The robot's tasks, given its devices."""
 
     async def run(devices: Devices) -> None:
         status = Status(devices.robot_id, strategy)
-        starter = Starter(devices, status, lambda: STRATEGIES[strategy](devices, status))
+        starter = Starter(devices, status, lambda: STRATEGIES[strategy](devices, status, seed))
         ui = UI(devices, status, starter)
         shutdown = asyncio.Event()
         sub = devices.session.declare_subscriber(
@@ -166,9 +166,7 @@ def program(
     return run
 
 
-def _on_ctl(
-    sample: zenoh.Sample, token: str | None, shutdown: asyncio.Event, radio: Radio
-) -> None:
+def _on_ctl(sample: zenoh.Sample, token: str | None, shutdown: asyncio.Event, radio: Radio) -> None:
     """`shutdown`, or `radio_loss` (a chaos harness' burst of interference); both need the token."""
     try:
         msg = loads(sample.payload.to_bytes(), 1024)
@@ -210,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     token = args.ctl_token or os.environ.get(ADMIN_TOKEN_ENV)
     try:
-        prog = program(args.strategy, args.autostart, token)
+        prog = program(args.strategy, args.autostart, token, args.seed)
         asyncio.run(run_with_auto_id(opts, lambda o: run_robot(o, prog)))
     except Exception as exc:
         leaf = _first_leaf(exc)

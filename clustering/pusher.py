@@ -53,6 +53,9 @@ POSSESSION_SIGHT_M = 0.16
 LOST_CHECKS = 3
 REDETECT_DEG = 20.0
 BACK_OFF_M = 0.20
+PUSH_TIMEOUT_S = 90.0
+"""Longest push (step 9); pushing across the whole arena takes about 25 s, so a push that
+goes on longer is stuck somehow, and the robot had better explore again."""
 
 
 class Pusher(Behavior):
@@ -176,7 +179,8 @@ class Pusher(Behavior):
         await motion.straight(d, sir, contact, SPEED)
         redetects = 0
         lost = 0
-        while True:
+        give_up_at = d.timer.now() + PUSH_TIMEOUT_S
+        while d.timer.now() < give_up_at:
             pose = sir.pose
             steer = max(-MAX_STEER_DEG, min(MAX_STEER_DEG, STEER_GAIN * pose.bearing_deg(0.0, 0.0)))
             await d.drive.set_speed(PUSH_SPEED, steer)
@@ -215,6 +219,9 @@ class Pusher(Behavior):
                     d, sir, sir.pose.distance(found.x, found.y) - CONTACT_M, SPEED
                 )
                 lost = 0
+        await d.drive.stop()
+        log.debug("robot %d: no progress pushing for %.0f s", d.robot_id, PUSH_TIMEOUT_S)
+        return Result.GAVE_UP
 
     async def _delivered(self) -> Result:
         """Back off to the fixed distance, re-estimate the cluster and nudge its position."""

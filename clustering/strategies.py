@@ -10,7 +10,8 @@ from clustering.implicit import implicit_tasks
 from clustering.wander import wander_tasks
 from robotics.runtime import Devices
 
-StrategyFactory = Callable[[Devices, Status], list[Coroutine[Any, Any, None]]]
+StrategyFactory = Callable[[Devices, Status, int], list[Coroutine[Any, Any, None]]]
+"""(devices, status, seed): the seed of the robot's random choices (`swarm-robot --seed`)."""
 
 STRATEGIES: dict[str, StrategyFactory] = {
     "implicit": implicit_tasks,

@@ -85,9 +85,9 @@ async def sense(devices: Devices, senses: Senses, status: Status) -> None:
         await d.timer.sleep(CAMERA_EVERY_S)
 
 
-def wander_tasks(devices: Devices, status: Status) -> list[Coroutine[Any, Any, None]]:
+def wander_tasks(devices: Devices, status: Status, seed: int) -> list[Coroutine[Any, Any, None]]:
     senses = Senses()
-    rng = np.random.default_rng(devices.robot_id)
+    rng = np.random.default_rng([seed, devices.robot_id])
     wanderer = Wanderer(devices, senses, rng)
     commander = Commander(devices, status, {"wander": wanderer}, "wander", lambda _b, _r: "wander")
     return [sense(devices, senses, status), commander.run()]

@@ -78,10 +78,21 @@ class VWController:
     _stall_time: float = 0.0
 
     def set_speed(self, v: float, w: float) -> None:
+        """Drive at (v, w) until told otherwise.
+
+        Only a new kind of motion clears the stall state: a robot steering while it pushes
+        repeats this command every few tenths of a second, and a blocked pusher that
+        cleared it each time would never learn that its wheels are stalled (6.4.2)."""
+        v, w = _clip(v, self.model.max_speed_mps), _clip(w, self.model.max_omega_rps)
+        same_motion = (
+            self.segment is None
+            and _sign(v) == _sign(self.v_target)
+            and (v != 0.0 or _sign(w) == _sign(self.w_target))
+        )
         self.segment = None
-        self.v_target = _clip(v, self.model.max_speed_mps)
-        self.w_target = _clip(w, self.model.max_omega_rps)
-        self._reset_stall()
+        self.v_target, self.w_target = v, w
+        if not same_motion:
+            self._reset_stall()
 
     def straight(self, distance: float, speed: float) -> None:
         self._start(Segment("straight", distance, abs(_clip(speed, self.model.max_speed_mps))))
@@ -188,6 +199,10 @@ class VWController:
         sigma = math.radians(self.noise.compass_sigma_deg)
         noise = self.rng.normal(0.0, sigma) if sigma > 0 else 0.0
         return wrap_angle(true_theta + noise)
+
+
+def _sign(value: float) -> int:
+    return (value > 0.0) - (value < 0.0)
 
 
 def _clip(value: float, limit: float) -> float:

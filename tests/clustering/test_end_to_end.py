@@ -19,8 +19,10 @@ import pytest
 from tests.robotics.support import child_env
 
 SCENARIO = Path(__file__).parent / "data" / "small_arena.json"
+SEED = 3
+"""The robots' seed (the scenario file fixes cubes, start poses and the world's noise)."""
 LIMIT_SIM_S = 900
-"""The run clusters at 354 simulated seconds; the limit leaves room, it is not a target."""
+"""The run clusters at 207 simulated seconds; the limit leaves room, it is not a target."""
 REPEAT_SIM_S = 120
 """Long enough for both robots to push cubes about, so any divergence would show."""
 REPORT_FIELDS = {
@@ -53,7 +55,7 @@ def run_demo(tmp_path: Path, limit_sim_s: float, name: str) -> tuple[dict[str, A
             "--robots",
             "2",
             "--seed",
-            "4",
+            str(SEED),
             "--strategy",
             "implicit",
             "--clock",
@@ -85,7 +87,7 @@ def test_two_robots_push_five_cubes_into_one_cluster(tmp_path: Path) -> None:
     assert result.keys() >= REPORT_FIELDS
     assert result["cubes"] == 5 and len(result["final_cubes"]) == 5
     assert result["robots_started"] == 2 and result["robots_alive_end"] == 2
-    assert result["strategy"] == "implicit" and result["seed"] == 4
+    assert result["strategy"] == "implicit" and result["seed"] == SEED
     assert result["clustered"], result
     assert returncode == 0
     assert result["clusters"] == 1 and result["largest_cluster"] == 5

@@ -137,6 +137,19 @@ def test_stall_is_set_against_a_wall_and_cleared_by_a_new_command() -> None:
     assert sim.arena.robot_pose(1).x == pytest.approx(W - R - 0.3, abs=0.01)
 
 
+def test_repeating_a_speed_command_keeps_a_stall() -> None:
+    """A steering pusher re-sends its speed: the stall must survive it (thesis 6.4.2)."""
+    sim = make_sim(Pose(W - 0.3, 1.0, 0.0))
+    c = sim.record(1).controller
+    for i in range(300):
+        if i % 10 == 0:
+            c.set_speed(0.3, 0.05 * (-1) ** (i // 10))
+        sim.step()
+    assert c.stalled
+    c.set_speed(-0.1, 0.0)  # backing off is a new motion
+    assert not c.stalled
+
+
 def test_free_driving_never_stalls() -> None:
     sim = make_sim(Pose(0.5, 1.0, 0.0))
     c = sim.record(1).controller
