@@ -5,7 +5,7 @@ same answers), then prints per strategy: how many seeds ended in one cluster wit
 simulated-time limit, the median and quartiles of the time to one cluster and to 90 %,
 and, for the failures, how many cubes were left against the walls.
 
-    python benchmarks/clustering_experiment.py --seeds 10              # the issue's figure
+    python benchmarks/clustering_experiment.py --seeds 10 --parallel 2  # the issue's figure
     python benchmarks/clustering_experiment.py --seeds 2 --timeout-sim 600   # a quick look
 """
 
@@ -18,6 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -102,15 +103,25 @@ def main(argv: list[str] | None = None) -> int:
         "--timeout-sim", type=float, default=3600.0, help="simulated seconds per run (default 3600)"
     )
     p.add_argument(
+        "--parallel", type=int, default=1, help="runs at the same time (default 1; 2 on 2 cores)"
+    )
+    p.add_argument(
         "--out", default=None, help="folder for reports and snapshots (default: a temporary one)"
     )
     args = p.parse_args(argv)
     out = Path(args.out or tempfile.mkdtemp(prefix="swarm-experiment-"))
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, list[dict[str, Any]]] = {}
-    for strategy in args.strategies.split(","):
-        for seed in range(args.first_seed, args.first_seed + args.seeds):
-            r = run_one(strategy, seed, args, out)
+    jobs = [
+        (strategy, seed)
+        for strategy in args.strategies.split(",")
+        for seed in range(args.first_seed, args.first_seed + args.seeds)
+    ]
+    # Lockstep runs repeat exactly whatever the load, so running several at once (one per
+    # core) changes the wall time only.
+    with ThreadPoolExecutor(max_workers=args.parallel) as pool:
+        done = pool.map(lambda job: run_one(job[0], job[1], args, out), jobs)
+        for (strategy, seed), r in zip(jobs, done, strict=True):
             results.setdefault(strategy, []).append(r)
             print(
                 f"{strategy} seed {seed}: clustered={r.get('clustered')} "

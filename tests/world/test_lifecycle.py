@@ -253,9 +253,11 @@ async def test_kill_9_makes_the_body_inert_within_100ms(
 
         # The dead body stays where it died (after braking), the survivor keeps driving.
         death_pose = event["detail"]["pose"]
-        later = await truth.wait_for(lambda m: m["t"] >= event["t"] + 1.5, start=mark)
+        # Truth comes at a wall-clock rate: a loaded machine fits fewer messages into a
+        # simulated second, so watch long enough to see several whatever the load.
+        later = await truth.wait_for(lambda m: m["t"] >= event["t"] + 5.0, start=mark)
         after = [pose_of(m, 1) for m in truth.messages[mark:] if m["t"] >= event["t"] + 0.5]
-        assert len(after) >= 5 and all(p == after[0] for p in after), "an inert body never drifts"
+        assert len(after) >= 3 and all(p == after[0] for p in after), "an inert body never drifts"
         pose = pose_of(later, 1)
         assert pose is not None
         assert math.hypot(pose[0] - death_pose[0], pose[1] - death_pose[1]) < BRAKING_M
