@@ -9,6 +9,7 @@ every wait is on an observed condition, bounded by `Context.timeout_s`.
 
 from __future__ import annotations
 
+import abc
 import signal
 import time
 from dataclasses import dataclass, field
@@ -71,7 +72,7 @@ class Record:
         }
 
 
-class Fault:
+class Fault(abc.ABC):
     kind: ClassVar[str]
     needs_robot: ClassVar[bool] = True
 
@@ -115,8 +116,9 @@ class Fault:
                 ctx.swarm.busy.discard(target)
         return rec
 
+    @abc.abstractmethod
     async def play(self, ctx: Context) -> None:
-        raise NotImplementedError
+        """Inject the fault and wait for its detection and recovery (one per fault kind)."""
 
     async def _noticed(self, ctx: Context, rid: int, since: float) -> Event | None:
         """Wait, while the fault lasts, for the world to skip or bury the robot."""
