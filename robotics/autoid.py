@@ -38,7 +38,7 @@ import zenoh
 
 from robotics.errors import IdInUse, RegistrationError
 from world.errors import PayloadError
-from world.net import to_loop
+from world.net import liveliness_get
 from world.protocol import MAX_ROBOT_ID, Keys, robot_id_from_key
 
 if TYPE_CHECKING:
@@ -97,18 +97,7 @@ def lowest_free(live: set[int], first: int = FIRST_ID) -> int:
 
 async def live_ids(session: zenoh.Session, keys: Keys) -> set[int]:
     """Ids with a liveliness token now; malformed token keys are not ids and are skipped."""
-    loop = asyncio.get_running_loop()
-    replies: list[zenoh.Reply] = []
-    done = loop.create_future()
-
-    def finish() -> None:
-        if not done.done():
-            done.set_result(None)
-
-    session.liveliness().get(
-        keys.alive("*"), to_loop(loop, replies.append, finish), timeout=LIST_TIMEOUT_S
-    )
-    await done
+    replies = await liveliness_get(session, keys.alive("*"), LIST_TIMEOUT_S)
     ids: set[int] = set()
     for reply in replies:
         if reply.ok is None:

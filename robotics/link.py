@@ -21,7 +21,7 @@ from typing import Any
 import zenoh
 
 from robotics.errors import IdInUse, RegistrationError, WorldUnavailable
-from world.net import query, to_loop
+from world.net import liveliness_get, query, to_loop
 from world.protocol import Keys, dumps
 
 log = logging.getLogger("swarm.robot")
@@ -76,25 +76,12 @@ class WorldLink:
 
     # lifecycle ---------------------------------------------------------------------------------
     async def ensure_id_free(self) -> None:
-        replies = await self._liveliness_get(self.keys.alive(self.robot_id))
-        if replies:
+        replies = await liveliness_get(self.session, self.keys.alive(self.robot_id), timeout=1.0)
+        if any(r.ok is not None for r in replies):
             raise IdInUse(
                 f"robot id {self.robot_id} is already live on this network "
                 f"(liveliness token {self.keys.alive(self.robot_id)})"
             )
-
-    async def _liveliness_get(self, key: str) -> list[zenoh.Reply]:
-        loop = asyncio.get_running_loop()
-        replies: list[zenoh.Reply] = []
-        done = loop.create_future()
-
-        def finish() -> None:
-            if not done.done():
-                done.set_result(None)
-
-        self.session.liveliness().get(key, to_loop(loop, replies.append, finish), timeout=1.0)
-        await done
-        return [r for r in replies if r.ok is not None]
 
     def declare(self) -> None:
         """Announce this robot (liveliness token) and watch the world's token."""

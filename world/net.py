@@ -158,3 +158,18 @@ async def query(
     )
     await finished
     return replies
+
+
+async def liveliness_get(session: zenoh.Session, key: str, timeout: float) -> list[zenoh.Reply]:
+    """The liveliness tokens matching `key` now, awaited on the event loop (as `query`)."""
+    loop = asyncio.get_running_loop()
+    replies: list[zenoh.Reply] = []
+    finished = loop.create_future()
+
+    def finish() -> None:
+        if not finished.done():
+            finished.set_result(None)
+
+    session.liveliness().get(key, to_loop(loop, replies.append, finish), timeout=timeout)
+    await finished
+    return replies
