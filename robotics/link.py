@@ -27,6 +27,8 @@ from world.protocol import Keys, dumps
 log = logging.getLogger("swarm.robot")
 REQUEST_TIMEOUT_S = 3.0
 REGISTER_RETRY_S = 0.2
+TOKEN_POLL_S = 1.0
+"""While the world seems gone, how often (wall seconds) its token is also looked up."""
 NO_ANSWER = "NoAnswer"
 """`_error`'s name for an error reply that did not come from the world (a Zenoh timeout)."""
 
@@ -111,11 +113,28 @@ class WorldLink:
         self._world_sub = self._token = None
 
     async def keep_registered(self) -> None:
-        """Task: (re-)register whenever the world (re)appears; runs for the robot's life."""
+        """Task: (re-)register whenever the world (re)appears; runs for the robot's life.
+
+        While the world seems gone its token is also looked up now and then, rather than
+        only awaited on the subscriber: a robot must not stay cut off for ever should a
+        healed link fail to deliver the token's PUT again."""
         while True:
-            await self._reregister.wait()
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(TOKEN_POLL_S):
+                    await self._reregister.wait()
+            if not self._reregister.is_set():
+                if self.world_up.is_set() or not await self._world_token_found():
+                    continue
+                log.warning("robot %d: world token found by lookup", self.robot_id)
+                self.world_up.set()
             self._reregister.clear()
             await self.register()
+
+    async def _world_token_found(self) -> bool:
+        with contextlib.suppress(zenoh.ZError):
+            replies = await liveliness_get(self.session, self.keys.world_alive, TOKEN_POLL_S)
+            return any(reply.ok is not None for reply in replies)
+        return False
 
     async def register(self) -> None:
         """Get (or reclaim, with our secret) a body; retries while the world has not seen our token."""
@@ -127,7 +146,8 @@ class WorldLink:
         while True:
             await self.world_up.wait()
             replies = await self._raw(self.keys.register(self.robot_id), dumps(msg))
-            if not replies:
+            if not replies:  # no route to the world's queryable yet
+                await asyncio.sleep(REGISTER_RETRY_S)
                 continue
             reply = replies[0]
             if reply.ok is not None:

@@ -27,7 +27,7 @@ from world import checkpoint, protocol, scenario, snapshot
 from world.errors import AuthError, PayloadError, UnknownRobotError, WorldError
 from world.guard import Rejections, TokenBucket
 from world.model import Pose
-from world.net import to_loop
+from world.net import liveliness_get, to_loop
 from world.protocol import Keys, dumps, get_float, get_pose, get_str, loads
 from world.sim import ALIVE, INERT, Simulation
 
@@ -36,6 +36,8 @@ JSON = zenoh.Encoding.APPLICATION_JSON
 MASS_DROP_WINDOW_S = 0.5
 MASS_DROP_HOLD_S = 30.0
 QUERY_RATE_PER_ROBOT = 2000.0
+TOKEN_AUDIT_S = 2.0
+"""How often (wall seconds) the world looks up the robots' tokens (see `_audit_tokens`)."""
 CAMERA_VIEW_FRAMES = 16
 """Latest camera frames kept per robot for `observe/camera/<id>` (never rendered for it)."""
 CAMERA_VIEW_RATE = 30.0
@@ -158,6 +160,7 @@ class WorldServer:
             self.sim.scenario.width,
             self.sim.scenario.height,
         )
+        audit = asyncio.ensure_future(self._audit_tokens())
         try:
             while not self._stop.is_set():
                 if not self._unpaused.is_set():
@@ -173,7 +176,29 @@ class WorldServer:
                     log.info("simulated time limit %.1f s reached", limit)
                     break
         finally:
+            audit.cancel()
             self._finish()
+
+    async def _audit_tokens(self) -> None:
+        """Task: add robot tokens that are live but that the subscriber never reported.
+
+        A robot whose link heals after a partition must be able to reclaim its body, and
+        that needs its token here; the token's PUT is not trusted to arrive twice.  Tokens
+        are only added: a DELETE is never inferred from a lookup that may itself fail."""
+        while True:
+            await asyncio.sleep(TOKEN_AUDIT_S)
+            with contextlib.suppress(zenoh.ZError):
+                replies = await liveliness_get(
+                    self.session, f"{self.keys.root}/alive/*", TOKEN_AUDIT_S
+                )
+                for reply in replies:
+                    if reply.ok is None:
+                        continue
+                    with contextlib.suppress(PayloadError):
+                        rid = protocol.robot_id_from_key(str(reply.ok.key_expr), "alive")
+                        if rid not in self.live_tokens:
+                            log.warning("robot %d: token found by lookup", rid)
+                            self.live_tokens.add(rid)
 
     async def _wait_unpaused(self) -> None:
         stop = asyncio.ensure_future(self._stop.wait())

@@ -22,6 +22,7 @@ def small_config(faults: list[FaultSpec], **kwargs: Any) -> ChaosConfig:
     kwargs.setdefault("until", "faults")
     kwargs.setdefault("timeout_wall", 150.0)
     kwargs.setdefault("fault_timeout", 45.0)
+    kwargs.setdefault("quiet", False)  # the children's logs show in a failure's report
     return ChaosConfig(faults=faults, scenario=str(SMALL_ARENA), seed=4, **kwargs)
 
 

@@ -184,3 +184,42 @@ async def test_a_behaviour_that_slept_through_an_outage_starts_over(
         await d.timer.sleep(0.5)  # 0.5 s of the resumed world's time, not of the old one's
         assert resumed.sim.t - t0 >= 0.5 - 1e-9
     assert resumed.sim.record(3).controller.v_cmd == pytest.approx(0.1)
+
+
+async def test_a_robot_that_missed_the_world_token_finds_it_by_lookup(
+    world_factory, robot_factory: RobotFactory
+) -> None:
+    """After a healed partition the token's PUT may not come again (seen once in CI):
+    the robot looks the token up while the world seems gone, and registers again."""
+    world = await world_factory(EMPTY)
+    d = await robot_factory(world, 3, (1.0, 1.0, 0.0))
+    secret = d.link.secret
+    assert d.link._world_sub is not None
+    d.link._world_sub.undeclare()  # no PUT of the world's token can come any more
+    d.link.world_up.clear()
+    d.link.registered.clear()
+    async with asyncio.timeout(WAIT_S):
+        await d.link.world_up.wait()
+        await d.link.registered.wait()
+    assert d.link.secret == secret
+    await d.drive.state()
+
+
+async def test_a_token_the_world_missed_is_found_by_lookup(
+    world_factory, robot_factory: RobotFactory
+) -> None:
+    """The world's side of the same: a partitioned robot's body went inert with its token;
+    when the world never hears the token again, its lookup finds it and the robot reclaims."""
+    world = await world_factory(EMPTY)
+    d = await robot_factory(world, 3, (1.0, 1.0, 0.0))
+    world.server.live_tokens.discard(3)
+    world.sim.make_inert(3)
+    await poll(lambda: 3 in world.server.live_tokens)
+    async with asyncio.timeout(WAIT_S):
+        while True:
+            try:
+                await d.drive.state()
+                break
+            except WorldUnavailable:
+                await asyncio.sleep(0.1)
+    assert world.sim.record(3).status == ALIVE
