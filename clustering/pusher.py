@@ -11,6 +11,7 @@ Steps, as numbered in the thesis:
 6. choose from the PSDs whether to drive round the cube on the left or the right;
 7. drive round it until an obstacle is in front or robot, cube and cluster point line up;
 8. if stopped by an obstacle with the cluster point behind, drive round the other way;
+   still not lined up within 60 degrees, leave the cube (see `_go_round`);
 9. push the cube along a curve to the cluster point.
 While pushing, a cube that is no longer in front (PSD and camera) is lost; the robot
 backs up and looks 20 degrees to either side to find it again, or gives up.
@@ -113,6 +114,13 @@ class Pusher(Behavior):
             gap = self.sir.pose.distance(cube.x, cube.y) - APPROACH_M
             if abs(gap) > 0.04:
                 out = await motion.straight(self.d, self.sir, gap, SPEED, obstacle_m=0.08)
+                log.debug(
+                    "robot %d: approach of %.2f m to the cube seen %.2f m away: %s",
+                    self.d.robot_id,
+                    gap,
+                    cube.distance,
+                    out.value,
+                )
                 if out is not motion.Outcome.DONE:
                     return None
             found = await self._relocate()
@@ -143,17 +151,21 @@ class Pusher(Behavior):
         await sir.poll()
         assert sir.psd is not None
         side = 1.0 if sir.psd.left >= sir.psd.right else -1.0  # step 6: the freer side
-        for attempt in range(2):
+        for _ in range(2):
             result = await self._circle(cube, side)
             if result is motion.Outcome.DONE:
                 return None
             if result is motion.Outcome.STALLED:
                 return Result.STALLED
             # Step 8: an obstacle; with the cluster point behind, try the other way round.
-            if abs(sir.pose.bearing_deg(0.0, 0.0)) < 90 or attempt == 1:
-                return None
+            if abs(sir.pose.bearing_deg(0.0, 0.0)) < 90:
+                break
             side = -side
-        return None
+        # Not lined up: pushing now would drive the cube away from the cluster point, often
+        # into the wall that blocked the way round, where no robot can get behind it again.
+        if angle_at_cube_deg(sir.pose, (cube.x, cube.y), (0.0, 0.0)) < ALIGNED_DEG:
+            return None
+        return Result.OBSTACLE
 
     async def _circle(self, cube: CubeEstimate, side: float) -> motion.Outcome:
         """Drive round the cube on `side` (+1 left, -1 right) in arcs centred on it."""
@@ -224,12 +236,21 @@ class Pusher(Behavior):
         return Result.GAVE_UP
 
     async def _delivered(self) -> Result:
-        """Back off to the fixed distance, re-estimate the cluster and nudge its position."""
+        """Back off to the fixed distance, re-estimate the cluster and nudge its position.
+
+        The own cluster is measured as any other spot is in step 3: from APPROACH_M off its
+        nearest cube.  Measured from wherever the push ended (often inside the cluster's
+        rim, its cubes filling the view), it would read denser than any cluster the robot
+        meets later, and robots would keep rival clusters for ever (6.2.2: the estimate
+        depends strongly on the distance)."""
         d, sir = self.d, self.sir
         await d.drive.stop()
         self.status.cubes_pushed += 1
         await motion.straight(d, sir, -BACK_OFF_M, SPEED)
         await self._face(0.0, 0.0)
+        nearest = await self._relocate()
+        if nearest is not None:
+            await self._approach(nearest)
         scan = await scan_density(d, sir)
         if scan.density > 0:
             self.cluster.density = scan.density

@@ -21,6 +21,7 @@ import numpy.typing as npt
 from robotics.imagefilter import HUE_LEVELS, ImageFilter
 
 TABLES_FORMAT = "swarm-distance-tables/1"
+SQRT2 = math.sqrt(2.0)
 """Format tag of the tables JSON, checked by `DistanceTables.from_json`."""
 
 
@@ -153,17 +154,26 @@ def detect_cube(
     the row under consideration is converted to hues.  The first run of cube-hue pixels at least
     `min_cube_px[row]` long is the cube: its row gives the distance, its centre column the
     lateral offset.  Rows without a calibrated distance are skipped.
+
+    A cube cut off by one side of the view is skipped, with every run above it in the
+    same columns: perspective hides its bottom rows beyond the edge, so the rows where it
+    shows lie higher than its footprint and would read as a cube far away, often beyond a
+    wall.  The robot sees it properly once it turns to it.
     """
     if rgb.shape[:2] != (tables.height, tables.image_width):
         raise ValueError(f"image {rgb.shape} does not match tables for {tables.image_width} cols")
+    last = tables.image_width - 1
+    cut = np.zeros(tables.image_width, dtype=bool)
+    """Columns of a cube cut off by a side of the view, in this row or one below."""
     for row in range(tables.height - 1, -1, -1):
-        need = tables.min_cube_px[row]
-        if need == 0:
-            continue
         hues = image_filter.hue_row(rgb, row)
         mask = image_filter.hue_mask(hues, tables.cube_hue, tables.hue_tolerance)
+        need = tables.min_cube_px[row]
         for start, end in runs(mask):
-            if end - start + 1 >= need:
+            if (start == 0) != (end == last) or cut[start : end + 1].any():
+                cut[start : end + 1] = True
+                continue
+            if need and end - start + 1 >= need:
                 centre = (start + end) / 2.0
                 forward, left = tables.locate(row, centre)
                 return CubeSighting(row, start, end, centre, forward, left)
@@ -184,9 +194,10 @@ class DensityEstimate:
     """Centre of density as (forward, left) metres in the robot frame at heading 0; None if no
     cube is seen, or the densest image's cubes all lie beyond the calibrated rows."""
     spread: float = 0.0
-    """Radius (m) round the centre that holds the densest image's cube footprint: twice the
-    weighted RMS distance of its floor points from the centre.  The robot takes it for the
-    size of the cluster it looks at (0.0 when `centre` is None)."""
+    """Radius (m) round the centre that holds the densest image's cube footprint: the radius
+    of the uniform disc with the weighted RMS distance of its floor points from the centre
+    (sqrt 2 times that RMS).  The robot takes it for the size of the cluster it looks at
+    (0.0 when `centre` is None); larger, it would take cubes a gap apart for part of it."""
 
 
 def density(
@@ -228,7 +239,7 @@ def density(
         float(np.average(floor_rows, weights=weights)), float(np.average(cols, weights=weights))
     )
     ahead, aside = _floor_points(tables, floor_rows, cols)
-    spread = 2.0 * math.sqrt(
+    spread = SQRT2 * math.sqrt(
         float(np.average((ahead - forward) ** 2 + (aside - left) ** 2, weights=weights))
     )
     turn = math.radians(headings_deg[densest])

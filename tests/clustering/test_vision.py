@@ -217,6 +217,27 @@ def test_the_bottom_most_cube_is_the_one_detected(tables: DistanceTables) -> Non
         assert sighting.left == pytest.approx(near[1], abs=0.02)
 
 
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_a_cube_cut_off_by_the_edge_of_the_view_never_reads_as_far_away(
+    tables: DistanceTables, side: float
+) -> None:
+    """Sliding a cube out of the view sideways: it is seen where it is, or not at all.
+
+    Perspective hides a cut-off cube's bottom rows, so its first row lies higher and
+    would read as a cube up to a metre away (seen in a run, beyond the wall)."""
+    seen = 0
+    for forward in (0.2, 0.3, 0.45, 0.6):
+        edge = forward * math.tan(math.radians(CAM.hfov_deg / 2))
+        for k in range(21):
+            left = side * (edge - CUBE + k * CUBE / 10)
+            sighting = detect_cube(shot(scene([(forward, left, 0.0)])), tables, FILTER)
+            if sighting is not None:
+                seen += 1
+                assert sighting.forward == pytest.approx(forward, abs=0.03), (forward, left)
+                assert sighting.left == pytest.approx(left, abs=0.03), (forward, left)
+    assert seen > 0, "a cube wholly in view next to the edge is still seen"
+
+
 def test_of_two_cubes_on_one_row_the_left_one_is_found_first(tables: DistanceTables) -> None:
     sighting = detect_cube(shot(scene([(0.4, -0.08, 0.0), (0.4, 0.08, 0.0)])), tables, FILTER)
     assert sighting is not None and sighting.left == pytest.approx(0.08, abs=0.02)

@@ -1,0 +1,87 @@
+"""Which behaviour put each cube against a wall: an analysis of a recorded run.
+
+A cube against a wall can never be pushed away from it again (a robot cannot get behind
+it), so every such event costs a run its single cluster.  This reads a recording
+(`swarm-demo --record FILE.mcap`), finds each time a cube enters the wall band of
+`clustering.demo.against_walls`, and names the nearest robot and the behaviour it was
+running then (from its telemetry).  The robots never see any of this: it is an observer's
+analysis of ground truth.
+
+    python benchmarks/wall_cubes.py run.mcap
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections import Counter
+from typing import Any
+
+from clustering.demo import WALL_BAND_CUBES
+from viewer.frames import own_to_arena
+from viewer.recording import Recording, latest
+
+
+def wall_gap(truth: dict[str, Any], x: float, y: float) -> float:
+    w, h = truth["arena"]["width"], truth["arena"]["height"]
+    return min(x, y, w - x, h - y)
+
+
+def entries(rec: Recording) -> list[dict[str, Any]]:
+    """Every entry of a cube into the wall band, with the nearest robot and its behaviour."""
+    band = WALL_BAND_CUBES * rec.truths[0][1]["cube_size"]
+    inside: dict[int, bool] = {}
+    found = []
+    for t, truth in rec.truths:
+        for i, (x, y, _) in enumerate(truth["cubes"]):
+            now = wall_gap(truth, x, y) < band
+            if now and not inside.get(i, True):
+                found.append(_blame(rec, t, truth, i, x, y))
+            inside[i] = now
+    last = {entry["cube"]: entry for entry in found}
+    for entry in found:
+        entry["stays"] = last[entry["cube"]] is entry and inside[entry["cube"]]
+    return found
+
+
+def _blame(
+    rec: Recording, t: float, truth: dict[str, Any], cube: int, x: float, y: float
+) -> dict[str, Any]:
+    robots = [r for r in truth["robots"] if r["status"] == "alive"]
+    near = min(robots, key=lambda r: math.hypot(r["pose"][0] - x, r["pose"][1] - y))
+    status = latest(rec.statuses.get(near["id"], []), t) or {}
+    point = status.get("cluster_point")
+    return {
+        "t": t,
+        "cube": cube,
+        "robot": near["id"],
+        "robot_m": math.hypot(near["pose"][0] - x, near["pose"][1] - y),
+        "behavior": status.get("behavior") or "?",
+        "cluster_point": own_to_arena(near["pose"], near["odometry"], point) if point else None,
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("recording", help="an MCAP file written by swarm-demo --record")
+    args = p.parse_args()
+    rec = Recording.load(args.recording)
+    found = entries(rec)
+    print(f"{'t':>8} {'cube':>4} {'robot':>5} {'at m':>5}  behaviour      stays  its cluster point")
+    for e in found:
+        point = e["cluster_point"]
+        where = f"({point[0]:.2f}, {point[1]:.2f})" if point else "none"
+        print(
+            f"{e['t']:8.1f} {e['cube']:4d} {e['robot']:5d} {e['robot_m']:5.2f}  "
+            f"{e['behavior']:<14} {'yes' if e['stays'] else 'no ':<5}  {where}"
+        )
+    stays = Counter(e["behavior"] for e in found if e["stays"])
+    print(
+        f"\n{len(found)} entries into the wall band; of the cubes still there at the end, by behaviour:"
+    )
+    for behavior, n in stays.most_common():
+        print(f"  {behavior:<14} {n}")
+
+
+if __name__ == "__main__":
+    main()
