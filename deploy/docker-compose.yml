@@ -3,8 +3,10 @@
 #   docker compose -f deploy/docker-compose.yml build router      # builds the one shared image
 #   docker compose -f deploy/docker-compose.yml up --scale robot=8
 #
-# Works with Debian's docker-compose 1.29 (spell it `docker-compose`) and with compose v2
-# (which only warns that `version` is obsolete). Variables, all optional:
+# Works with compose v2 (`docker compose`) and with Debian's docker-compose 1.29 (spell it
+# `docker-compose`), with no warning from either: there is no top-level `version` key, which
+# v2 calls obsolete and 1.29 (1.27 on) does not need. tests/deploy checks both.
+# Variables, all optional:
 #   BASE_IMAGE         deploy/Dockerfile's base (default python:3.11-slim; swarm-base:bookworm
 #                      from deploy/build-base-image.sh where no registry is reachable)
 #   SWARM_PORT         host port of the router, on 127.0.0.1 (default 7447; empty: any free port)
@@ -17,7 +19,6 @@
 # liveliness go on while the world is down, and robots started meanwhile still find each
 # other. Robots and the world also listen, so that the peers they learn of through the
 # router connect to them directly and the radio and sensor traffic skip the router hop.
-version: "3.8"
 
 x-swarm: &swarm
   image: swarm-clustering:latest

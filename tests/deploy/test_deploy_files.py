@@ -81,7 +81,9 @@ def test_scripts_have_help() -> None:
 
 def test_compose_file_uses_only_what_both_compose_versions_accept() -> None:
     text = (DEPLOY / "docker-compose.yml").read_text()
-    assert re.search(r'^version: "3\.\d+"$', text, re.M), "v1 needs a version; v2 only warns"
+    # No top-level `version`: v2 warns that it is obsolete, and 1.29 (1.27 on) reads a file
+    # without one as the Compose Specification (test_compose_v2.py runs `config` with both).
+    assert not re.search(r"^version:", text, re.M), "drop `version`: compose v2 warns about it"
     for v2_only in ("pull_policy", "develop:", "include:", "dockerfile_inline", "!reset"):
         assert v2_only not in text, f"{v2_only} is not understood by docker-compose 1.29"
     assert "--id=auto" in text and "container_name" not in text, "robots must scale"
