@@ -19,6 +19,7 @@ SCAN_HEADINGS_DEG = (-20.0, 0.0, 20.0)
 """The three images of a density estimate (6.2.2)."""
 MIN_RADIUS_M = 0.04
 """Extent of a cluster of one cube (half its diagonal), the least a measurement gives."""
+HALF_CUBE_M = 0.025
 ADJUST_GAIN = 0.5
 """Share of the offset to the centre of density by which the origin moves per estimate."""
 
@@ -35,12 +36,13 @@ class ClusterPoint:
     def holds(self, x: float, y: float) -> bool:
         """Is a cube seen at (x, y) part of the own cluster, to be left where it is (6.2.5)?
 
-        Only within the cluster's measured extent (the spread reaches the rim, cube edges
-        included): a cube lying a little apart, even close to the cluster point, still gets
-        pushed in, or a gap of one cube could stay for ever between it and the cluster that
-        every robot takes for its own.  A cube just touching the rim gets pushed too; the
-        push ends at once, blocked by the cluster (`Pusher`), and costs only time."""
-        return self.known and math.hypot(x, y) < self.radius
+        Only if its centre lies half a cube inside the cluster's measured extent (which
+        reaches the rim, cube edges included): a cube lying a little apart, even close to
+        the cluster point, must still get pushed in, or a gap of one cube could stay for
+        ever between it and the cluster that every robot takes for its own; and such a cube
+        widens the measured extent whenever it is in view.  Rim cubes get pushed too; such a
+        push ends at once, blocked by the cluster (`Pusher`), and compacts it."""
+        return self.known and math.hypot(x, y) < self.radius - HALF_CUBE_M
 
     async def adopt(
         self,

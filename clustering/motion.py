@@ -44,12 +44,17 @@ async def curve(
     angle_deg: float,
     speed: float,
     obstacle_m: float | None = None,
+    side_obstacle_m: float | None = None,
 ) -> Outcome:
+    """Drive an arc; an obstacle nearer than `obstacle_m` ahead, or `side_obstacle_m` on a
+    front-side PSD, stops it."""
     await d.drive.curve(distance, angle_deg, speed)
-    return await _follow(d, sir, obstacle_m)
+    return await _follow(d, sir, obstacle_m, side_obstacle_m)
 
 
-async def _follow(d: Devices, sir: SIR, obstacle_m: float | None) -> Outcome:
+async def _follow(
+    d: Devices, sir: SIR, obstacle_m: float | None, side_obstacle_m: float | None = None
+) -> Outcome:
     deadline = d.timer.now() + SEGMENT_TIMEOUT_S
     sir.stall_count = 0
     while True:
@@ -58,7 +63,9 @@ async def _follow(d: Devices, sir: SIR, obstacle_m: float | None) -> Outcome:
         if sir.stalled:
             await d.drive.stop()
             return Outcome.STALLED
-        if obstacle_m is not None and sir.psd.front < obstacle_m:
+        if (obstacle_m is not None and sir.psd.front < obstacle_m) or (
+            side_obstacle_m is not None and min(sir.psd.left, sir.psd.right) < side_obstacle_m
+        ):
             await d.drive.stop()
             return Outcome.OBSTACLE
         if sir.drive.done:

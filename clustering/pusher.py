@@ -54,6 +54,10 @@ POSSESSION_SIGHT_M = 0.16
 LOST_CHECKS = 3
 REDETECT_DEG = 20.0
 BACK_OFF_M = 0.20
+CIRCLE_CLEAR_M = 0.10
+"""Going round a cube, anything this near on a front or front-side PSD ends the circle:
+a cube beside the circled one would be swept along (into a wall, in recorded runs).  The
+PSDs read too far below 6 cm (thesis 2.1), so a tighter threshold would miss it."""
 PUSH_TIMEOUT_S = 90.0
 """Longest push (step 9); pushing across the whole arena takes about 25 s, so a push that
 goes on longer is stuck somehow, and the robot had better explore again."""
@@ -175,7 +179,9 @@ class Pusher(Behavior):
         await motion.turn(d, sir, side * 90.0)
         arc = math.radians(ARC_STEP_DEG) * radius
         for _ in range(int(360 / ARC_STEP_DEG)):
-            out = await motion.curve(d, sir, arc, -side * ARC_STEP_DEG, SPEED, obstacle_m=0.07)
+            out = await motion.curve(
+                d, sir, arc, -side * ARC_STEP_DEG, SPEED, CIRCLE_CLEAR_M, CIRCLE_CLEAR_M
+            )
             if out is not motion.Outcome.DONE:
                 return out
             if angle_at_cube_deg(sir.pose, (cube.x, cube.y), (0.0, 0.0)) < LINED_UP_DEG:
