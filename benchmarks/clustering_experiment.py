@@ -3,10 +3,13 @@
 Runs `swarm-demo` once per seed and strategy (lockstep, so loaded machines give the
 same answers), then prints per strategy: how many seeds ended in one cluster within the
 simulated-time limit, the median and quartiles of the time to one cluster and to 90 %,
-and, for the failures, how many cubes were left against the walls.
+the radio messages per robot per simulated minute, and, for the failures, how many cubes
+were left against the walls.  Strategy `broadcast` runs with `--common-start` (thesis 4.7).
 
     python benchmarks/clustering_experiment.py --seeds 10 --parallel 2  # the issue's figure
     python benchmarks/clustering_experiment.py --seeds 2 --timeout-sim 600   # a quick look
+    python benchmarks/clustering_experiment.py --strategies implicit,broadcast,local,age \
+        --seeds 10 --radio-loss 0.3 --radio-range 0.5      # communication, radio realism
 """
 
 from __future__ import annotations
@@ -22,9 +25,19 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from robotics.radio import add_radio_arguments, radio_flags
+
+STRATEGY_FLAGS = {"broadcast": ["--common-start"]}
+"""Demo flags a strategy needs: broadcasting requires one starting point (thesis 4.7)."""
+
 
 def run_one(strategy: str, seed: int, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     report = out / f"{strategy}-{seed}.json"
+    where = (
+        ["--scenario", args.scenario]
+        if args.scenario
+        else ["--cubes", str(args.cubes), "--arena", args.arena]
+    )
     cmd = [
         sys.executable,
         "-m",
@@ -36,10 +49,9 @@ def run_one(strategy: str, seed: int, args: argparse.Namespace, out: Path) -> di
         str(seed),
         "--robots",
         str(args.robots),
-        "--cubes",
-        str(args.cubes),
-        "--arena",
-        args.arena,
+        *where,
+        *radio_flags(args),
+        *STRATEGY_FLAGS.get(strategy, []),
         "--timeout-sim",
         str(args.timeout_sim),
         "--report",
@@ -83,9 +95,11 @@ def summarise(strategy: str, runs: list[dict[str, Any]], limit: float) -> str:
         or "-"
     )
     wall_s = sum(r.get("wall_time_s", 0.0) for r in runs)
+    radio = [r["radio_per_robot_minute"] for r in runs if "radio_per_robot_minute" in r]
+    per_minute = f"{statistics.mean(radio):.1f}" if radio else "-"
     return (
         f"{strategy:<10} {len(ok):>2}/{len(runs):<2}  {quartiles(single):>18}  {quartiles(ninety):>18}"
-        f"  {wall_s / max(1, len(runs)):>7.0f}   failures: {walls}"
+        f"  {per_minute:>9}  {wall_s / max(1, len(runs)):>7.0f}   failures: {walls}"
     )
 
 
@@ -99,6 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robots", type=int, default=6)
     p.add_argument("--cubes", type=int, default=30)
     p.add_argument("--arena", default="2.0x2.0")
+    p.add_argument("--scenario", default=None, help="a scenario file instead of --arena/--cubes")
+    add_radio_arguments(p)
     p.add_argument(
         "--timeout-sim", type=float, default=3600.0, help="simulated seconds per run (default 3600)"
     )
@@ -127,15 +143,19 @@ def main(argv: list[str] | None = None) -> int:
                 f"{strategy} seed {seed}: clustered={r.get('clustered')} "
                 f"t1={r.get('time_to_single_cluster_s')} t90={r.get('time_to_90pct_s')} "
                 f"largest={r.get('largest_cluster')}/{r.get('cubes')} clusters={r.get('clusters')} "
-                f"walls={r.get('cubes_against_walls')} wall={r.get('wall_time_s', 0):.0f}s",
+                f"walls={r.get('cubes_against_walls')} radio={r.get('radio_messages')} "
+                f"wall={r.get('wall_time_s', 0):.0f}s",
                 flush=True,
             )
     (out / "summary.json").write_text(json.dumps(results, indent=1))
+    where = args.scenario or f"{args.cubes} cubes, {args.arena} m"
     print(
-        f"\n{args.robots} robots, {args.cubes} cubes, {args.arena} m, lockstep, limit {args.timeout_sim:.0f} s simulated"
+        f"\n{args.robots} robots, {where}, lockstep, limit {args.timeout_sim:.0f} s simulated, "
+        f"radio loss {args.radio_loss}, latency {args.radio_latency} s, range {args.radio_range} m"
     )
     print(
-        f"{'strategy':<10} {'ok':>5}  {'t one cluster (s)':>18}  {'t 90% (s)':>18}  {'wall/run':>7}"
+        f"{'strategy':<10} {'ok':>5}  {'t one cluster (s)':>18}  {'t 90% (s)':>18}  "
+        f"{'msg/rob/min':>9}  {'wall/run':>7}"
     )
     for strategy, runs in results.items():
         print(summarise(strategy, runs, args.timeout_sim))

@@ -24,9 +24,11 @@ import zenoh
 
 from clustering.strategies import STRATEGIES
 from robotics.launcher import Launcher
+from robotics.radio import add_radio_arguments, radio_flags
 from world import net
 from world.argtypes import arena_size, positive
 from world.protocol import Keys, dumps
+from world.scenario import load as load_scenario
 
 log = logging.getLogger("swarm.demo")
 
@@ -86,6 +88,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--view-port", type=int, default=8080, help="the viewer's HTTP port (default 8080)"
     )
     p.add_argument(
+        "--common-start",
+        action="store_true",
+        help="start every robot on a grid round the arena's centre with one heading, each "
+        "told its place on it, so all dead-reckoned frames coincide (strategy broadcast)",
+    )
+    add_radio_arguments(p.add_argument_group("radio channel model (passed to every robot)"))
+    p.add_argument(
         "--robot-arg", action="append", default=[], metavar="ARG", help="extra swarm-robot argument"
     )
     p.add_argument(
@@ -101,7 +110,12 @@ class Progress:
     truth: dict[str, Any] = field(default_factory=dict)
     time_to_single: float | None = None
     time_to_90: float | None = None
+    radio_messages: int = 0
+    """Robot-to-robot messages seen on the network (a broadcast counts once)."""
     changed: asyncio.Event = field(default_factory=asyncio.Event)
+
+    def heard_radio(self) -> None:
+        self.radio_messages += 1
 
     def set_truth(self, truth: dict[str, Any]) -> None:
         self.truth = truth
@@ -179,6 +193,9 @@ async def run(args: argparse.Namespace) -> int:
             keys.truth,
             net.to_loop(loop, lambda s: progress.set_truth(json.loads(s.payload.to_bytes()))),
         )
+        radio_sub = session.declare_subscriber(
+            keys.radio("*", "*"), net.to_loop(loop, lambda _s: progress.heard_radio())
+        )
         starting = asyncio.ensure_future(_start_robots(session, keys, launcher, args))
         interrupted = asyncio.ensure_future(stop.wait())
         await asyncio.wait({starting, interrupted}, return_when=asyncio.FIRST_COMPLETED)
@@ -213,6 +230,8 @@ async def run(args: argparse.Namespace) -> int:
             await _snapshot(session, keys, launcher.admin_token, args.snapshot)
         sub.undeclare()
         truth_sub.undeclare()
+        radio_sub.undeclare()
+        sim_minutes = m.get("t", 0.0) / 60.0
         report = {
             "clustered": progress.time_to_single is not None,
             "time_to_single_cluster_s": progress.time_to_single,
@@ -230,6 +249,16 @@ async def run(args: argparse.Namespace) -> int:
             "arena": [w, h],
             "cubes_against_walls": against_walls(progress.truth),
             "final_cubes": progress.truth.get("cubes", []),
+            "radio_messages": progress.radio_messages,
+            "radio_per_robot_minute": (
+                progress.radio_messages / args.robots / sim_minutes if sim_minutes > 0 else 0.0
+            ),
+            "common_start": args.common_start,
+            "radio": {
+                "loss": args.radio_loss,
+                "latency_s": args.radio_latency,
+                "range_m": args.radio_range if math.isfinite(args.radio_range) else None,
+            },
         }
         if args.report:
             Path(args.report).parent.mkdir(parents=True, exist_ok=True)
@@ -262,23 +291,57 @@ def _numbered(path: str, t: float) -> str:
     return str(p.with_name(f"{p.stem}-{int(t):05d}{p.suffix}"))
 
 
+COMMON_START_SPACING_M = 0.20
+"""Between neighbours on the common starting grid: a robot's diameter and a gap."""
+
+
+def start_grid(robots: int) -> list[tuple[float, float]]:
+    """Offsets from the common point of a grid of `robots`: ranks of robots side by side
+    (along y), one rank behind the other (along x), all facing +x."""
+    across = math.ceil(math.sqrt(robots))
+    ranks = math.ceil(robots / across)
+    return [
+        (
+            (rank - (ranks - 1) / 2) * -COMMON_START_SPACING_M,
+            (side - (across - 1) / 2) * COMMON_START_SPACING_M,
+        )
+        for rank in range(ranks)
+        for side in range(across)
+    ][:robots]
+
+
+def arena_of(args: argparse.Namespace) -> tuple[float, float]:
+    if args.scenario:
+        scen = load_scenario(args.scenario)
+        return scen.width, scen.height
+    w, h = args.arena
+    return w, h
+
+
+def robot_args(args: argparse.Namespace, index: int) -> list[str]:
+    """Flags of robot `index` (0-based): strategy, seed, radio and, maybe, its start."""
+    flags = [
+        "--strategy",
+        args.strategy,
+        "--autostart",
+        "--seed",
+        str(args.seed),
+        "--log-level",
+        "WARNING",
+        *radio_flags(args),
+    ]
+    if args.common_start:
+        w, h = arena_of(args)
+        dx, dy = start_grid(args.robots)[index]
+        flags += [f"--pose={w / 2 + dx},{h / 2 + dy},0", f"--start-offset={dx},{dy}"]
+    return [*flags, *args.robot_arg]
+
+
 async def _start_robots(
     session: zenoh.Session, keys: Keys, launcher: Launcher, args: argparse.Namespace
 ) -> None:
     for rid in range(1, args.robots + 1):
-        await launcher.start_robot(
-            rid,
-            [
-                "--strategy",
-                args.strategy,
-                "--autostart",
-                "--seed",
-                str(args.seed),
-                "--log-level",
-                "WARNING",
-                *args.robot_arg,
-            ],
-        )
+        await launcher.start_robot(rid, robot_args(args, rid - 1))
         await _until_registered(session, keys, launcher, rid)
 
 
@@ -291,9 +354,10 @@ async def _admin(session: zenoh.Session, keys: Keys, token: str, op: str) -> dic
             data: dict[str, Any] = json.loads(replies[0].ok.payload.to_bytes())
             return data
         if replies and replies[0].err is not None:
-            raise RuntimeError(
-                f"the world refused admin {op}: {replies[0].err.payload.to_string()}"
-            )
+            text = replies[0].err.payload.to_string()
+            if text.startswith("{"):  # the world's own errors are JSON
+                raise RuntimeError(f"the world refused admin {op}: {text}")
+            # Zenoh's own "Timeout": a world too busy to answer in time (a loaded machine).
         if time.monotonic() > deadline:
             raise RuntimeError(f"the world did not answer admin {op}")
         await asyncio.sleep(0.1)

@@ -16,6 +16,7 @@ import numpy as np
 
 from clustering import motion
 from clustering.behavior import Behavior, Result, Status
+from clustering.closing import ClosingWatch
 from clustering.cluster import ClusterPoint
 from clustering.sir import SIR
 from robotics.runtime import Devices
@@ -41,9 +42,17 @@ class Explorer(Behavior):
     name = "Explorer"
 
     def __init__(
-        self, d: Devices, sir: SIR, cluster: ClusterPoint, status: Status, rng: np.random.Generator
+        self,
+        d: Devices,
+        sir: SIR,
+        cluster: ClusterPoint,
+        status: Status,
+        rng: np.random.Generator,
+        watch: ClosingWatch | None = None,
     ) -> None:
         self.d, self.sir, self.cluster, self.status, self.rng = d, sir, cluster, status, rng
+        self.watch = watch
+        """Set by the communicating strategies: return ROBOT_FOUND on a moving obstacle."""
         self.trace: deque[str] = deque(maxlen=5)
         self.cross_until = -math.inf
         self.threshold = OBSTACLE_M
@@ -65,12 +74,17 @@ class Explorer(Behavior):
         await d.drive.set_speed(CRUISE_MPS, 0.0)
         await sir.poll()
         start = sir.pose
+        if self.watch is not None:
+            self.watch.reset()
         while True:
             await sir.fresh()
             assert sir.psd is not None
             if sir.stalled:
                 await d.drive.stop()
                 return Result.STALLED
+            if self.watch is not None and self.watch.robot_ahead(sir.pose, sir.psd.front):
+                await d.drive.stop()
+                return Result.ROBOT_FOUND
             if self._cube_worth_pushing():
                 await d.drive.stop()
                 return Result.CUBE_FOUND

@@ -2,16 +2,20 @@
 
 A common cluster point emerges from the density estimates alone (thesis 2.5, 6.2.2).
 Behaviour priority avoidance > pushing > exploration (6.1) is the transition table.
+The explicit strategies (clustering.local, clustering.broadcaster) build on the same
+parts and add communication.
 """
 
 from __future__ import annotations
 
 from collections.abc import Coroutine
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from clustering.behavior import Result, Status
+from clustering.behavior import Behavior, Result, Status
+from clustering.closing import ClosingWatch
 from clustering.cluster import ClusterPoint
 from clustering.commander import Commander
 from clustering.explorer import Avoider, Explorer
@@ -31,14 +35,35 @@ def transition(current: str, result: Result) -> str:
     return "explore"
 
 
-def implicit_tasks(devices: Devices, status: Status, seed: int) -> list[Coroutine[Any, Any, None]]:
+@dataclass
+class Parts:
+    """What every clustering strategy runs: SIR, the cluster point and the behaviours."""
+
+    sir: SIR
+    cluster: ClusterPoint
+    behaviors: dict[str, Behavior]
+
+
+def build_parts(
+    devices: Devices,
+    status: Status,
+    seed: int,
+    cluster: ClusterPoint | None = None,
+    watch: ClosingWatch | None = None,
+) -> Parts:
+    """`cluster`: a ClusterPoint subclass; `watch`: let the Explorer report moving obstacles."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, devices.robot_id, 0xC1]))
     sir = SIR(devices, default_tables())
-    cluster = ClusterPoint()
-    behaviors = {
-        "explore": Explorer(devices, sir, cluster, status, rng),
-        "push": Pusher(devices, sir, cluster, status, rng),
+    point = ClusterPoint() if cluster is None else cluster
+    behaviors: dict[str, Behavior] = {
+        "explore": Explorer(devices, sir, point, status, rng, watch),
+        "push": Pusher(devices, sir, point, status, rng),
         "avoid": Avoider(devices, sir, rng),
     }
-    commander = Commander(devices, status, behaviors, "explore", transition)
-    return [sir.run(), commander.run()]
+    return Parts(sir, point, behaviors)
+
+
+def implicit_tasks(devices: Devices, status: Status, seed: int) -> list[Coroutine[Any, Any, None]]:
+    parts = build_parts(devices, status, seed)
+    commander = Commander(devices, status, parts.behaviors, "explore", transition)
+    return [parts.sir.run(), commander.run()]

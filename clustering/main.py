@@ -25,10 +25,10 @@ from clustering.strategies import STRATEGIES
 from clustering.ui import UI
 from robotics.autoid import AutoId, run_with_auto_id
 from robotics.errors import IdInUse, RegistrationError, ZenohUnreachable
-from robotics.radio import Radio, RadioConfig
-from robotics.runtime import CONNECT_TIMEOUT_S, Devices, RobotOptions, run_robot
+from robotics.radio import Radio, RadioConfig, add_radio_arguments
+from robotics.runtime import CONNECT_TIMEOUT_S, Devices, RobotOptions, run_robot, until_world
 from world import net
-from world.argtypes import fraction, non_negative
+from world.argtypes import non_negative
 from world.errors import PayloadError
 from world.protocol import MAX_ROBOT_ID, get_float, get_str, loads
 
@@ -62,6 +62,16 @@ def pose(text: str) -> tuple[float, float, float]:
     return x, y, math.radians(th)
 
 
+def offset(text: str) -> tuple[float, float]:
+    try:
+        dx, dy = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"offset must be DX,DY, not {text!r}") from None
+    if not all(math.isfinite(v) for v in (dx, dy)):
+        raise argparse.ArgumentTypeError("offset values must be finite")
+    return dx, dy
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="swarm-robot",
@@ -90,23 +100,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="ask the world for this start pose (default: a free random pose)",
     )
     p.add_argument(
+        "--start-offset",
+        type=offset,
+        metavar="DX,DY",
+        help="where this robot stands on the swarm's common starting grid, in metres from "
+        "the common point along the common heading: its own frame then starts as every "
+        "other robot's (strategy broadcast, thesis 4.7)",
+    )
+    p.add_argument(
         "--autostart",
         action="store_true",
         help="start clustering at once instead of waiting for KEY1",
     )
     r = p.add_argument_group("radio channel model")
-    r.add_argument(
-        "--radio-loss", type=fraction, default=0.0, help="message loss probability (0..1)"
-    )
-    r.add_argument(
-        "--radio-latency", type=non_negative, default=0.0, help="latency in simulated seconds"
-    )
-    r.add_argument(
-        "--radio-range",
-        type=non_negative,
-        default=math.inf,
-        help="range in metres (default unlimited)",
-    )
+    add_radio_arguments(r)
     r.add_argument(
         "--seed", type=int, default=0, help="seed of this robot's random choices and radio loss"
     )
@@ -132,11 +139,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def program(
-    strategy: str, autostart: bool, ctl_token: str | None, seed: int = 0
+    strategy: str,
+    autostart: bool,
+    ctl_token: str | None,
+    seed: int = 0,
+    start_offset: tuple[float, float] | None = None,
 ) -> Callable[[Devices], Awaitable[None]]:
     """The robot's tasks, given its devices."""
 
     async def run(devices: Devices) -> None:
+        if start_offset is not None:
+            # Dead reckoning starts at (0, 0, 0) where the robot stands; the common frame
+            # has its origin at the common point instead, and its heading is the robot's.
+            await until_world(devices)
+            await devices.drive.set_position(*start_offset, 0.0)
         status = Status(devices.robot_id, strategy)
         starter = Starter(devices, status, lambda: STRATEGIES[strategy](devices, status, seed))
         ui = UI(devices, status, starter)
@@ -208,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     token = args.ctl_token or os.environ.get(ADMIN_TOKEN_ENV)
     try:
-        prog = program(args.strategy, args.autostart, token, args.seed)
+        prog = program(args.strategy, args.autostart, token, args.seed, args.start_offset)
         asyncio.run(run_with_auto_id(opts, lambda o: run_robot(o, prog)))
     except Exception as exc:
         leaf = _first_leaf(exc)

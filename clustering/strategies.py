@@ -6,7 +6,9 @@ from collections.abc import Callable, Coroutine
 from typing import Any
 
 from clustering.behavior import Status
+from clustering.broadcaster import broadcast_tasks
 from clustering.implicit import implicit_tasks
+from clustering.local import age_tasks, local_tasks
 from clustering.wander import wander_tasks
 from robotics.runtime import Devices
 
@@ -15,5 +17,8 @@ StrategyFactory = Callable[[Devices, Status, int], list[Coroutine[Any, Any, None
 
 STRATEGIES: dict[str, StrategyFactory] = {
     "implicit": implicit_tasks,
+    "broadcast": broadcast_tasks,
+    "local": local_tasks,
+    "age": age_tasks,
     "wander": wander_tasks,
 }

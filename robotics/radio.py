@@ -24,6 +24,7 @@ import zenoh
 
 from robotics.errors import MessageTooLarge
 from robotics.timer import Timer
+from world.argtypes import fraction, non_negative
 from world.errors import PayloadError
 from world.net import to_loop
 from world.protocol import (
@@ -49,6 +50,34 @@ class RadioConfig:
     """Simulated seconds from send to delivery."""
     range_m: float = math.inf
     seed: int = 0
+
+
+def add_radio_arguments(group: Any) -> None:
+    """The channel-model flags of `RadioConfig`, shared by swarm-robot and swarm-demo."""
+    group.add_argument(
+        "--radio-loss", type=fraction, default=0.0, help="message loss probability (0..1)"
+    )
+    group.add_argument(
+        "--radio-latency", type=non_negative, default=0.0, help="latency in simulated seconds"
+    )
+    group.add_argument(
+        "--radio-range",
+        type=non_negative,
+        default=math.inf,
+        help="range in metres (default unlimited)",
+    )
+
+
+def radio_flags(args: Any) -> list[str]:
+    """The flags of `add_radio_arguments` again, to pass parsed values on to a robot."""
+    return [
+        "--radio-loss",
+        str(args.radio_loss),
+        "--radio-latency",
+        str(args.radio_latency),
+        "--radio-range",
+        str(args.radio_range),
+    ]
 
 
 @dataclass(frozen=True)

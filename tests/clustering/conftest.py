@@ -1,5 +1,5 @@
-"""The clustering tests drive in-process robots as the runtime tests do."""
+"""The clustering tests drive in-process robots and robot processes as the runtime tests do."""
 
-from tests.robotics.conftest import robot_factory
+from tests.robotics.conftest import launcher, robot_factory
 
-__all__ = ["robot_factory"]
+__all__ = ["launcher", "robot_factory"]

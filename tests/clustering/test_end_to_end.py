@@ -22,7 +22,8 @@ SCENARIO = Path(__file__).parent / "data" / "small_arena.json"
 SEED = 3
 """The robots' seed (the scenario file fixes cubes, start poses and the world's noise)."""
 LIMIT_SIM_S = 900
-"""The run clusters at 207 simulated seconds; the limit leaves room, it is not a target."""
+"""The run clusters at 319 simulated seconds; the limit leaves room, it is not a target.
+(Seeds 1 to 4 all cluster within 900 s: README, "Clustering".)"""
 REPEAT_SIM_S = 120
 """Long enough for both robots to push cubes about, so any divergence would show."""
 REPORT_FIELDS = {
@@ -43,7 +44,15 @@ REPORT_FIELDS = {
 }
 
 
-def run_demo(tmp_path: Path, limit_sim_s: float, name: str) -> tuple[dict[str, Any], int]:
+def run_demo(
+    tmp_path: Path,
+    limit_sim_s: float,
+    name: str,
+    strategy: str = "implicit",
+    seed: int = SEED,
+    extra: tuple[str, ...] = (),
+) -> tuple[dict[str, Any], int]:
+    """One `swarm-demo` run on the small arena; `extra`: more demo flags."""
     report, snapshot = tmp_path / f"{name}.json", tmp_path / f"{name}.png"
     done = subprocess.run(
         [
@@ -55,9 +64,10 @@ def run_demo(tmp_path: Path, limit_sim_s: float, name: str) -> tuple[dict[str, A
             "--robots",
             "2",
             "--seed",
-            str(SEED),
+            str(seed),
             "--strategy",
-            "implicit",
+            strategy,
+            *extra,
             "--clock",
             "lockstep",
             "--quiet",

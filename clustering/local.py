@@ -1,0 +1,55 @@
+"""Strategies `local` (thesis case 2, 4.6, 6.2.4) and `age` (Iske and Rueckert 2001).
+
+The implicit strategy plus the Communicator: meeting a robot while exploring (a collision,
+6.2.4, or an obstacle coming closer, clustering.closing) leads to communicating, then to
+avoiding.  The priority avoidance >
+pushing > communication > exploration (6.1) holds: a push is never broken off to talk,
+and a collision while pushing is avoided as before.  `local` lets the denser cluster point
+win a meeting, `age` the older one.  Robots may start anywhere: the meeting itself
+synchronises their frames (clustering.framesync).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Coroutine
+from typing import Any
+
+from clustering import implicit
+from clustering.behavior import Result, Status
+from clustering.closing import ClosingWatch
+from clustering.commander import Commander
+from clustering.communicator import Communicator
+from clustering.hello import HelloInbox, Rule
+from robotics.runtime import Devices
+
+MEETING = {Result.STALLED, Result.ROBOT_FOUND}
+"""Explorer results that probably mean another robot: a collision the PSDs did not
+foresee, or an obstacle that comes towards the robot (clustering.closing)."""
+
+
+def transition(current: str, result: Result) -> str:
+    if current == "explore" and result in MEETING:
+        return "communicate"
+    if current == "communicate":
+        return "avoid"
+    return implicit.transition(current, result)
+
+
+def communicating_tasks(
+    devices: Devices, status: Status, seed: int, rule: Rule
+) -> list[Coroutine[Any, Any, None]]:
+    parts = implicit.build_parts(devices, status, seed, watch=ClosingWatch())
+    inbox = HelloInbox(devices.radio)
+    parts.behaviors["communicate"] = Communicator(
+        devices, parts.sir, parts.cluster, status, inbox, rule
+    )
+    commander = Commander(devices, status, parts.behaviors, "explore", transition)
+    return [parts.sir.run(), inbox.run(), commander.run()]
+
+
+def local_tasks(devices: Devices, status: Status, seed: int) -> list[Coroutine[Any, Any, None]]:
+    return communicating_tasks(devices, status, seed, Rule.DENSER)
+
+
+def age_tasks(devices: Devices, status: Status, seed: int) -> list[Coroutine[Any, Any, None]]:
+    return communicating_tasks(devices, status, seed, Rule.OLDER)
