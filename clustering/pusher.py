@@ -33,6 +33,9 @@ from robotics.runtime import Devices
 log = logging.getLogger("swarm.robot")
 APPROACH_M = 0.30
 """The fixed distance of step 2, from which every density estimate is taken (6.2.2)."""
+APPROACH_LEG_M = 0.25
+APPROACH_LEGS = 6
+"""Legs of the approach: enough for a cube seen at the far end of the camera's range."""
 ROBOT_LENGTH_M = 0.15
 ALIGNED_DEG = 60.0
 LINED_UP_DEG = 15.0
@@ -112,10 +115,13 @@ class Pusher(Behavior):
         return await motion.turn(self.d, self.sir, self.sir.pose.bearing_deg(x, y))
 
     async def _approach(self, cube: CubeEstimate) -> CubeEstimate | None:
-        for _ in range(3):
+        """Steps 1 and 2, in legs of at most APPROACH_LEG_M, each ending with a fresh
+        sighting: a cube misread as far away (a row high on its face) is seen again, and
+        rightly, from nearer, before the robot drives through it into a wall behind."""
+        for _ in range(APPROACH_LEGS):
             if await self._face(cube.x, cube.y) is motion.Outcome.STALLED:
                 return None
-            gap = self.sir.pose.distance(cube.x, cube.y) - APPROACH_M
+            gap = min(APPROACH_LEG_M, self.sir.pose.distance(cube.x, cube.y) - APPROACH_M)
             if abs(gap) > 0.04:
                 out = await motion.straight(self.d, self.sir, gap, SPEED, obstacle_m=0.08)
                 log.debug(
