@@ -22,7 +22,7 @@ SCENARIO = Path(__file__).parent / "data" / "small_arena.json"
 SEED = 3
 """The robots' seed (the scenario file fixes cubes, start poses and the world's noise)."""
 LIMIT_SIM_S = 900
-"""The run clusters at 319 simulated seconds; the limit leaves room, it is not a target.
+"""The run clusters at 178 simulated seconds; the limit leaves room, it is not a target.
 (Seeds 1 to 4 all cluster within 900 s: README, "Clustering".)"""
 REPEAT_SIM_S = 120
 """Long enough for both robots to push cubes about, so any divergence would show."""
