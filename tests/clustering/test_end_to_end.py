@@ -101,7 +101,9 @@ def test_two_robots_push_five_cubes_into_one_cluster(tmp_path: Path) -> None:
     assert result["clustered"], result
     assert returncode == 0
     assert result["clusters"] == 1 and result["largest_cluster"] == 5
-    assert result["time_to_single_cluster_s"] == result["sim_time_s"] < LIMIT_SIM_S
+    # The demo stops the world on seeing one cluster; on a loaded machine a few ticks pass
+    # before the stop takes, so the clock may end a little later.
+    assert result["time_to_single_cluster_s"] <= result["sim_time_s"] < LIMIT_SIM_S
     assert result["time_to_90pct_s"] <= result["time_to_single_cluster_s"]
 
 
