@@ -140,28 +140,25 @@ async def query(
     attachment: bytes | None = None,
 ) -> list[zenoh.Reply]:
     """A Zenoh get awaited on the event loop; returns every reply that came before `timeout`."""
-    loop = asyncio.get_running_loop()
-    replies: list[zenoh.Reply] = []
-    finished = loop.create_future()
-
-    def finish() -> None:
-        if not finished.done():
-            finished.set_result(None)
-
-    session.get(
-        key,
-        to_loop(loop, replies.append, finish),
-        payload=payload,
-        timeout=timeout,
-        attachment=attachment,
-        target=zenoh.QueryTarget.ALL,
+    return await _replies(
+        lambda handler: session.get(
+            key,
+            handler,
+            payload=payload,
+            timeout=timeout,
+            attachment=attachment,
+            target=zenoh.QueryTarget.ALL,
+        )
     )
-    await finished
-    return replies
 
 
 async def liveliness_get(session: zenoh.Session, key: str, timeout: float) -> list[zenoh.Reply]:
     """The liveliness tokens matching `key` now, awaited on the event loop (as `query`)."""
+    return await _replies(lambda handler: session.liveliness().get(key, handler, timeout=timeout))
+
+
+async def _replies(start: Callable[[zenoh.handlers.Callback[Any]], object]) -> list[zenoh.Reply]:
+    """Start a get with a handler that collects on the loop; all replies once it is done."""
     loop = asyncio.get_running_loop()
     replies: list[zenoh.Reply] = []
     finished = loop.create_future()
@@ -170,6 +167,6 @@ async def liveliness_get(session: zenoh.Session, key: str, timeout: float) -> li
         if not finished.done():
             finished.set_result(None)
 
-    session.liveliness().get(key, to_loop(loop, replies.append, finish), timeout=timeout)
+    start(to_loop(loop, replies.append, finish))
     await finished
     return replies
