@@ -24,6 +24,7 @@ from typing import Any
 from robotics.launcher import Launcher
 from robotics.radio import RadioConfig
 from robotics.runtime import Devices, RobotOptions, open_devices
+from robotics.timer import RESOLUTION_S, Timer
 from tests.helpers import RunningWorld
 from world.model import NoiseModel, Scenario
 from world.net import NetOptions
@@ -50,6 +51,21 @@ def angle_diff(a: float, b: float) -> float:
 
 
 # in-process robots -------------------------------------------------------------------------------
+async def onto_the_grid(timer: Timer) -> None:
+    """Wake on a tick of the Timer's grid with the clock current, so a sleep of s lasts s.
+
+    A lockstep robot with nothing due acks None, and the world may skip up to `max_skip`
+    ahead before the robot has handled that tick: a sleep computed from its stale `now()`
+    then wakes off the grid.  The first sleep makes the clock current; the second, if
+    needed, lands on the grid, since the world cannot pass a robot that is awake."""
+    for _ in range(2):
+        await timer.sleep(0)
+        ticks = timer.now() / RESOLUTION_S
+        if timer.mode != "lockstep" or abs(ticks - round(ticks)) < 1e-6:
+            return
+    raise AssertionError(f"robot clock still off the grid at {timer.now()}")
+
+
 @contextlib.asynccontextmanager
 async def running_robot(
     world: RunningWorld,
@@ -87,7 +103,7 @@ async def running_robot(
                 async with asyncio.timeout(WAIT_S):
                     await devices.timer.started.wait()
                     if devices.timer.mode == "lockstep":
-                        await devices.timer.sleep(0)  # in the lockstep rhythm, on the grid
+                        await onto_the_grid(devices.timer)
             yield devices
         finally:
             for task in tasks:

@@ -15,7 +15,7 @@ import pytest
 from robotics.timer import RESOLUTION_S
 from tests.helpers import Watch
 from tests.robotics.conftest import RobotFactory
-from tests.robotics.support import EMPTY, angle_diff, body
+from tests.robotics.support import EMPTY, angle_diff, body, onto_the_grid
 from world.sim import ALIVE
 
 RADIUS = 0.06
@@ -79,7 +79,7 @@ async def test_set_speed_drives_until_told_otherwise(
 ) -> None:
     world = await world_factory(EMPTY)
     d = await robot_factory(world, 3, (0.5, 1.0, 0.0))
-    await d.timer.sleep(0)  # onto the timer's grid, so that sleeps are exact
+    await onto_the_grid(d.timer)
     await d.drive.set_speed(0.1, 0.0)
     t0 = d.timer.now()
     await d.timer.sleep(2.0)

@@ -12,7 +12,7 @@ import pytest
 from robotics.timer import RESOLUTION_S, Timer
 from tests.helpers import RobotClient
 from tests.robotics.conftest import RobotFactory
-from tests.robotics.support import EMPTY, WAIT_S
+from tests.robotics.support import EMPTY, WAIT_S, onto_the_grid
 from world.protocol import Keys, dumps
 
 PATIENT_S = 30.0
@@ -28,7 +28,7 @@ async def test_realtime_speed_10_sleep_is_a_tenth_of_wall_time(
     async with asyncio.timeout(WAIT_S):
         await d.timer.started.wait()
     assert d.timer.mode == "realtime" and d.timer.speed == 10.0
-    await d.timer.sleep(0)  # onto the timer's grid, so that a sleep of 1 s is 1 s
+    await onto_the_grid(d.timer)
     sim0, world0, wall0 = d.timer.now(), world.sim.t, time.monotonic()
     await d.timer.sleep(1.0)
     wall = time.monotonic() - wall0
@@ -46,7 +46,7 @@ async def test_lockstep_sleep_is_exact_and_the_world_skips_ahead(
 ) -> None:
     world = await world_factory(EMPTY, straggler_timeout=PATIENT_S)
     d = await robot_factory(world, 1, (1.0, 1.0, 0.0))
-    await d.timer.sleep(0)  # onto the timer's grid, inside the lockstep rhythm
+    await onto_the_grid(d.timer)
     assert d.timer.mode == "lockstep"
     seq0, t0, world_t0 = world.server.seq, d.timer.now(), world.sim.t
     await d.timer.sleep(1.0)
@@ -89,7 +89,7 @@ async def test_lockstep_skips_to_the_earliest_request_of_any_robot(
     async with RobotClient(world.client(), world.keys, 2, next_t=next_t) as other:
         await other.register(pose=[1.5, 1.5, 0.0])
         await other.wait_clock(lambda c: True)
-        await d.timer.sleep(0)
+        await onto_the_grid(d.timer)  # d idled while `other` registered: its clock may lag
         t_start = d.timer.now()
         sleeper = asyncio.create_task(d.timer.sleep(1.0))
         armed.set()
@@ -106,7 +106,7 @@ async def test_wait_for_times_out_in_simulated_seconds(
 ) -> None:
     world = await world_factory(EMPTY, straggler_timeout=PATIENT_S)
     d = await robot_factory(world, 1, (1.0, 1.0, 0.0))
-    await d.timer.sleep(0)
+    await onto_the_grid(d.timer)
     t0 = d.timer.now()
     never = asyncio.get_running_loop().create_future()
     with pytest.raises(TimeoutError):
