@@ -58,6 +58,7 @@ def run_one(strategy: str, seed: int, args: argparse.Namespace, out: Path) -> di
         str(report),
         "--snapshot",
         str(out / f"{strategy}-{seed}.png"),
+        *(["--record", str(out / f"{strategy}-{seed}.mcap")] if args.record else []),
     ]
     started = time.monotonic()
     subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
@@ -123,6 +124,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument(
         "--out", default=None, help="folder for reports and snapshots (default: a temporary one)"
+    )
+    p.add_argument(
+        "--record",
+        action="store_true",
+        help="record each run to an MCAP beside its report (for benchmarks/wall_cubes.py)",
     )
     args = p.parse_args(argv)
     out = Path(args.out or tempfile.mkdtemp(prefix="swarm-experiment-"))

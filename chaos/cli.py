@@ -73,6 +73,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--strategy", choices=sorted(STRATEGIES), default="implicit")
     s.add_argument("--no-noise", action="store_true", help="switch sensor noise off")
     s.add_argument(
+        "--remove-dead",
+        action="store_true",
+        help="the world takes a killed robot's body out of the arena (swarm-world --remove-dead)",
+    )
+    s.add_argument(
         "--radio-loss", type=fraction, default=0.0, help="robots' radio loss outside bursts"
     )
     f = p.add_argument_group("faults")
@@ -160,6 +165,7 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser) 
         speed=args.speed,
         strategy=args.strategy,
         no_noise=args.no_noise,
+        remove_dead=args.remove_dead,
         radio_loss=args.radio_loss,
         straggler_timeout=args.straggler_timeout,
         checkpoint_every=args.checkpoint_every,

@@ -46,6 +46,9 @@ class ChaosConfig:
     speed: float = 1.0
     strategy: str = "implicit"
     no_noise: bool = False
+    remove_dead: bool = False
+    """A killed robot's body leaves the arena (a robot taken out, thesis 3) instead of
+    staying as an inert obstacle (a robot broken down where it stood)."""
     radio_loss: float = 0.0
     straggler_timeout: float = 1.0
     checkpoint_every: float = 5.0
@@ -78,6 +81,7 @@ def _world_args(cfg: ChaosConfig) -> tuple[list[str], list[str]]:
         "--log-level",
         "WARNING",
         *(["--no-noise"] if cfg.no_noise else []),
+        *(["--remove-dead"] if cfg.remove_dead else []),
     ]
     if cfg.scenario:
         return always, ["--scenario", cfg.scenario]

@@ -86,13 +86,14 @@ DEBOOTSTRAP="$(command -v debootstrap || echo /usr/sbin/debootstrap)"
 WORK="$(mktemp -d "${TMPDIR:-/tmp}/swarm-base.XXXXXX")"
 ROOT="$WORK/rootfs"
 cleanup() {
-    # debootstrap mounts /proc and /sys inside the rootfs; a failed run can leave them.
-    if command -v findmnt >/dev/null; then
-        findmnt -R -n -l -o TARGET "$ROOT" 2>/dev/null | sort -r | while read -r m; do
-            $SUDO umount -l "$m" || true
-        done
-    fi
-    $SUDO rm -rf --one-file-system "$WORK"
+    local rc=$?
+    # debootstrap mounts /proc and /sys inside the rootfs, and a run (failed, or one whose
+    # unmount has not finished) can leave them: rm --one-file-system would then fail the
+    # build after the image was made. The rootfs is no mount point, so look by prefix.
+    { findmnt -n -l -o TARGET 2>/dev/null || true; } | { grep -F "$ROOT/" || true; } | sort -r |
+        while read -r m; do $SUDO umount -l "$m" || true; done
+    $SUDO rm -rf --one-file-system "$WORK" || echo "warning: could not remove $WORK" >&2
+    exit "$rc"
 }
 trap cleanup EXIT
 
