@@ -21,6 +21,13 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 JOIN_TARGET_S = 2.0
 JOIN_LIMIT_S = 6.0
 """The target is 2 s; a loaded 2-core CI machine gets this margin (the figure is printed)."""
+CLUSTER_LIMIT_S = 3000.0
+"""Simulated seconds for the survivors to finish; 2 robots cluster this arena in 180 to
+730 s without faults (README, "Clustering")."""
+PATIENT_S = 15.0
+"""Straggler timeout of the clustering runs, as swarm-demo's: a robot merely slow on a
+loaded machine is waited for, so the run depends less on load (a dead one goes with its
+token, in milliseconds)."""
 
 
 def invariants_held(rep: dict[str, Any]) -> None:
@@ -32,12 +39,25 @@ def invariants_held(rep: dict[str, Any]) -> None:
     assert rep["cubes_start"] == rep["cubes_end"] == 5
 
 
-async def test_killing_half_the_robots_leaves_the_rest_working() -> None:
+@pytest.mark.timeout(900)
+async def test_killing_half_the_robots_leaves_the_rest_to_finish_the_clustering() -> None:
+    """Thesis 3: robots can be removed at any time, and the colony still clusters.  The
+    killed robots' bodies are taken out of the arena (`remove_dead`): left standing in
+    the 1.2 m arena as two more obstacles, they kept two survivors from finishing within
+    1800 simulated seconds (README, "Chaos")."""
     faults = schedule.random_schedule(
         np.random.default_rng(7), {schedule.KILL_ROBOT: 2}, window=(5.0, 25.0)
     )
     rep = await run(
-        small_config(faults, robots=4, until="clustered", timeout_sim=90.0, timeout_wall=180.0)
+        small_config(
+            faults,
+            robots=4,
+            remove_dead=True,
+            until="clustered",
+            straggler_timeout=PATIENT_S,
+            timeout_sim=CLUSTER_LIMIT_S,
+            timeout_wall=800.0,
+        )
     )
     show(rep)
     kills = [f for f in rep["faults"] if f["kind"] == "kill_robot"]
@@ -45,17 +65,11 @@ async def test_killing_half_the_robots_leaves_the_rest_working() -> None:
     assert all(f["detected_after_s"] < 1.0 for f in kills), "body inert within a second"
     assert rep["robots_killed"] == 2 and rep["robots_alive_end"] == 2
     invariants_held(rep)
-    assert rep["invariants"]["dead_bodies_inert"]["checked"] > 0
-    assert rep["invariants"]["inert_not_self_propelled"]["checked"] > 0
-    # Finishing the clustering is not reliable within this budget yet (README, "Chaos"):
-    # the two survivors must have kept working, driving about the arena after the kills.
-    killed = {f["target"] for f in kills}
-    survivors = {int(r): m for r, m in rep["travel_m"].items() if int(r) not in killed}
-    assert len(survivors) == 2 and all(m >= 1.0 for m in survivors.values()), rep["travel_m"]
-    print(
-        f"clustered: {rep['clustered']} (t={rep['time_to_single_cluster_s']}), largest "
-        f"{rep['largest_cluster']}/5, clusters {rep['clusters']}, travel {rep['travel_m']}"
+    assert rep["clustered"], (
+        f"survivors left {rep['largest_cluster']}/5 in {rep['clusters']} clusters "
+        f"at {rep['sim_time_s']:.0f} s"
     )
+    assert rep["time_to_single_cluster_s"] > max(f["at"] for f in kills)
 
 
 async def test_a_robot_added_mid_run_joins_and_takes_part() -> None:

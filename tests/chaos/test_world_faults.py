@@ -18,7 +18,7 @@ from chaos.schedule import FaultSpec
 from chaos.swarm import ChaosLauncher, Swarm
 from robotics.runtime import connect
 from tests.chaos.conftest import show, small_config
-from tests.chaos.test_robot_faults import invariants_held
+from tests.chaos.test_robot_faults import CLUSTER_LIMIT_S, PATIENT_S, invariants_held
 from world.net import NetOptions
 
 WAIT_S = 60.0
@@ -26,10 +26,16 @@ WAIT_S = 60.0
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 
 
-async def test_the_world_killed_and_resumed_keeps_every_cube_and_robot() -> None:
+@pytest.mark.timeout(900)
+async def test_the_world_killed_and_resumed_keeps_every_cube_and_the_clustering_completes() -> None:
     rep = await run(
         small_config(
-            [FaultSpec(schedule.KILL_WORLD, 9.0, duration=1.0)], checkpoint_every=2.0, tail_sim=10.0
+            [FaultSpec(schedule.KILL_WORLD, 9.0, duration=1.0)],
+            checkpoint_every=2.0,
+            until="clustered",
+            straggler_timeout=PATIENT_S,
+            timeout_sim=CLUSTER_LIMIT_S,
+            timeout_wall=800.0,
         )
     )
     show(rep)
@@ -40,8 +46,10 @@ async def test_the_world_killed_and_resumed_keeps_every_cube_and_robot() -> None
     assert 0 <= kill["detail"]["sim_s_lost"] <= 2.5, "back to the last checkpoint"
     assert rep["robots_alive_end"] == 2
     invariants_held(rep)
-    # The robots carry on in the resumed world: its clock ran on with both of them.
-    assert rep["sim_time_s"] >= 9.0 + 10.0 - kill["detail"]["sim_s_lost"]
+    assert rep["clustered"], (
+        f"{rep['largest_cluster']}/5 in {rep['clusters']} clusters at {rep['sim_time_s']:.0f} s"
+    )
+    assert rep["time_to_single_cluster_s"] > 9.0, "the resumed world finished the clustering"
 
 
 @pytest.mark.usefixtures("netns_root")

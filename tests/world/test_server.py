@@ -322,6 +322,33 @@ async def test_hung_robot_is_skipped_after_the_straggler_timeout(
         assert world.sim.record(2).status == ALIVE
 
 
+async def test_remove_dead_takes_a_dead_body_out_after_the_grace(
+    world_factory: WorldFactory,
+) -> None:
+    """`--remove-dead`: the body of a robot whose token went leaves the arena after the
+    grace; until then it stands inert, and a live robot's body stays."""
+    grace = 0.5
+    world = await world_factory(EMPTY, remove_dead=True, remove_grace_s=grace)
+    c = world.client()
+    events = Watch(c, world.keys.events)
+    async with RobotClient(c, world.keys, 1) as stays, RobotClient(c, world.keys, 2) as dies:
+        await stays.register(pose=[0.5, 0.5, 0.0])
+        await dies.register(pose=[1.5, 1.5, 0.0])
+        dies.drop_token()
+        t_drop = time.monotonic()
+        await events.wait_for(lambda e: e["event"] == "robot_dead" and e.get("id") == 2)
+        if time.monotonic() - t_drop < grace * 0.8:
+            assert world.sim.record(2).status == INERT, "inert during the grace"
+        await events.wait_for(lambda e: e["event"] == "robot_removed" and e.get("id") == 2)
+        assert time.monotonic() - t_drop >= grace * 0.9
+        assert 2 not in world.sim.robots
+        assert 2 not in world.sim.arena.robots, "and out of the physics"
+        assert world.sim.record(1).status == ALIVE
+        truth = Watch(c, world.keys.truth)
+        msg = await truth.wait_for(lambda m: robot_in(m, 1) is not None)
+        assert robot_in(msg, 2) is None
+
+
 @pytest.mark.parametrize(
     ("request_dt", "max_skip", "expected_jump"),
     [(1.0, 2.0, 1.0), (0.333, 2.0, 0.34), (5.0, 1.5, 1.5), (0.001, 2.0, 0.01)],
