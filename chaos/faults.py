@@ -10,6 +10,7 @@ every wait is on an observed condition, bounded by `Context.timeout_s`.
 from __future__ import annotations
 
 import abc
+import asyncio
 import signal
 import time
 from dataclasses import dataclass, field
@@ -40,6 +41,8 @@ class Context:
     """Wall seconds to wait for a detection or a recovery before calling it missed."""
     radio_loss: float = 0.0
     """The robots' configured loss, restored after a burst."""
+    remove_dead: bool = False
+    """The world takes dead bodies out (`--remove-dead`): a kill settles once it has."""
 
 
 @dataclass
@@ -79,6 +82,9 @@ class Fault(abc.ABC):
     def __init__(self, spec: FaultSpec) -> None:
         self.spec = spec
         self.record = Record(spec.kind, spec.at)
+        self.settled = asyncio.Event()
+        """Set once the injection has taken effect as far as it can with the clock held
+        (chaos/harness.py holds a lockstep clock until then, so runs repeat)."""
 
     def _since(self, wall: float | None) -> float | None:
         assert self.record.injected_wall is not None
@@ -105,6 +111,7 @@ class Fault(abc.ABC):
             rec.injected_sim = ctx.observer.sim_t
             rec.injected_wall = time.time()
             await self.play(ctx)
+            self.settled.set()
             if rec.detected_after_s is None and "no_detection" not in rec.detail:
                 rec.error = f"not detected within {ctx.timeout_s:.0f} s"
             elif rec.recovered_after_s is None and rec.error is None:
@@ -112,6 +119,7 @@ class Fault(abc.ABC):
         except ChaosError as exc:
             rec.error = str(exc)
         finally:
+            self.settled.set()
             if target is not None:
                 ctx.swarm.busy.discard(target)
         return rec
@@ -155,6 +163,13 @@ class KillRobot(Fault):
             return
         self.record.detected_after_s = self._since(dead.wall)
         self.record.detail["body_inert_at_sim"] = dead.t
+        if ctx.remove_dead:
+            removed = await obs.wait(
+                lambda: obs.event(("robot_removed",), rid, dead.wall), ctx.timeout_s
+            )
+            if removed is not None:
+                self.record.detail["body_removed_after_s"] = self._since(removed.wall)
+        self.settled.set()
         on = await obs.wait(lambda: obs.sim_t > dead.t + 0.5 and obs.metrics_wall, ctx.timeout_s)
         self.record.recovered_after_s = self._since(on)
 
@@ -177,6 +192,7 @@ class AddRobot(Fault):
         if joined is None:
             return
         self.record.detected_after_s = self._since(joined.wall)
+        self.settled.set()
         start = await obs.wait(lambda: obs.body(rid), ctx.timeout_s)
         if start is None:
             return
@@ -205,6 +221,7 @@ class HangRobot(Fault):
         since = self.record.injected_wall
         noticed = None
         swarm.signal(robot_name(rid), signal.SIGSTOP)
+        self.settled.set()  # a straggler is noticed only as the clock runs
         try:
             noticed = await self._noticed(ctx, rid, since)
             if noticed is not None:
@@ -258,11 +275,16 @@ class KillWorld(Fault):
         def all_back() -> float | None:
             back = [obs.event(("robot_reclaimed", "robot_joined"), r, restart) for r in robots]
             still = [r for r, ev in zip(robots, back, strict=True) if ev is None]
-            if any(swarm.running(robot_name(r)) for r in still) or obs.sim_t <= t_resumed:
+            if any(swarm.running(robot_name(r)) for r in still):
                 return None
             return max((ev.wall for ev in back if ev is not None), default=time.time())
 
+        # The resumed world starts paused: the harness lets its clock go once every robot
+        # is back, so no robot misses ticks that the others take part in.
         back = await obs.wait(all_back, ctx.timeout_s)
+        self.settled.set()
+        if back is None or not await obs.wait(lambda: obs.sim_t > t_resumed, ctx.timeout_s):
+            return
         rec.detail["robots_reclaimed"] = len(robots)
         rec.recovered_after_s = self._since(back)
 
@@ -296,6 +318,7 @@ class RadioLoss(Fault):
         for rid in targets:
             msg = {"op": "radio_loss", "loss": loss, "token": launcher.admin_token}
             ctx.observer.session.put(ctx.swarm.keys.ctl(rid), dumps(msg))
+        self.settled.set()
 
         def applied() -> bool:
             return all(
@@ -321,6 +344,7 @@ class Partition(Fault):
             raise ChaosError("a partition needs hosts in network namespaces (--netns)")
         since = self.record.injected_wall
         await swarm.set_link(rid, up=False)
+        self.settled.set()
         try:
             if await self._noticed(ctx, rid, since) is not None:
                 dead = await obs.wait(

@@ -4,11 +4,13 @@ invariants and build the report.  `swarm-chaos` (chaos/cli.py) and the tests cal
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import sys
 import tempfile
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,14 +18,15 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from chaos import faults, report
+from chaos import faults, report, schedule
 from chaos.errors import ChaosError
 from chaos.faults import Context, Fault
 from chaos.invariants import Invariants
 from chaos.netns import Topology
-from chaos.observe import Observer
+from chaos.observe import Event, Observer
 from chaos.schedule import FaultSpec
 from chaos.swarm import WORLD, ChaosLauncher, Swarm
+from robotics.ctl import admin_patiently
 from robotics.runtime import connect
 from world.net import NetOptions
 
@@ -82,6 +85,7 @@ def _world_args(cfg: ChaosConfig) -> tuple[list[str], list[str]]:
         "WARNING",
         *(["--no-noise"] if cfg.no_noise else []),
         *(["--remove-dead"] if cfg.remove_dead else []),
+        "--paused",  # robots join a held clock, one at a time, as in swarm-demo
     ]
     if cfg.scenario:
         return always, ["--scenario", cfg.scenario]
@@ -142,15 +146,17 @@ async def _run(cfg: ChaosConfig, tmp: Path, topology: Topology | None) -> dict[s
         if not await obs.wait(obs.world_up, START_TIMEOUT_S):
             raise ChaosError(f"the world did not come up within {START_TIMEOUT_S:.0f} s")
         for rid in range(1, cfg.robots + 1):
+            # One at a time: bodies enter the physics in id order, so a run repeats.
             await swarm.start_robot(rid)
-        joined = await obs.wait(
-            lambda: all(obs.event(("robot_joined",), r, 0) for r in swarm.started),
-            START_TIMEOUT_S,
-        )
-        if not joined:
-            raise ChaosError(f"not every robot joined within {START_TIMEOUT_S:.0f} s")
+            if not await obs.wait(_joined(obs, rid), START_TIMEOUT_S):
+                raise ChaosError(f"robot {rid} did not join within {START_TIMEOUT_S:.0f} s")
         ctx = Context(
-            swarm, obs, np.random.default_rng(cfg.seed), cfg.fault_timeout, cfg.radio_loss
+            swarm,
+            obs,
+            np.random.default_rng(cfg.seed),
+            cfg.fault_timeout,
+            cfg.radio_loss,
+            cfg.remove_dead,
         )
         records = await _play(cfg, ctx, started_wall, errors)
     except ChaosError as exc:
@@ -176,18 +182,34 @@ async def _run(cfg: ChaosConfig, tmp: Path, topology: Topology | None) -> dict[s
 async def _play(
     cfg: ChaosConfig, ctx: Context, started_wall: float, errors: list[str]
 ) -> list[Fault]:
-    """Fire each fault when the world's clock reaches it; end on `cfg.until` or a timeout."""
+    """Fire each fault when the world's clock reaches it; end on `cfg.until` or a timeout.
+
+    In lockstep the world's clock is held at each fault's time (`pause_at`) until the
+    fault has settled (a killed robot's body inert, or gone; a new robot registered), so a
+    seeded run with faults repeats like one without (docs/decisions.md)."""
     obs, swarm = ctx.observer, ctx.swarm
     pending = sorted(cfg.faults, key=lambda f: f.at)
     fired: list[tuple[Fault, asyncio.Task[Any]]] = []
     last_done_t = 0.0
+    holds = cfg.clock == "lockstep"
+    go_on_wall = time.time()
+    await _go_on(ctx, pending[0].at if holds and pending else None)
     try:
         while True:
             await obs.next_change(1.0)
             t = obs.sim_t
-            while pending and pending[0].at <= t:
+            if holds and pending:
+                paused = obs.paused_at(go_on_wall)
+                t = paused.t if paused is not None else min(t, pending[0].at - 1e-6)
+            batch: list[Fault] = []
+            while pending and pending[0].at <= t + 1e-9:
                 fault = faults.make(pending.pop(0))
                 fired.append((fault, asyncio.create_task(fault.run(ctx), name=fault.spec.kind)))
+                batch.append(fault)
+            if batch and (holds or any(f.kind == schedule.KILL_WORLD for f in batch)):
+                await _settle(batch, cfg.fault_timeout)
+                go_on_wall = time.time()
+                await _go_on(ctx, pending[0].at if holds and pending else None)
             if cfg.progress:
                 _progress(obs, time.monotonic() - started_wall)
             active = [f for f, task in fired if not task.done()]
@@ -217,6 +239,31 @@ async def _play(
     for kind in sorted({f.kind for f in pending}):
         errors.append(f"{kind} fault(s) never fired: the run ended first")
     return [f for f, _ in fired]
+
+
+def _joined(obs: Observer, rid: int) -> Callable[[], Event | None]:
+    return lambda: obs.event(("robot_joined",), rid, 0)
+
+
+async def _settle(batch: list[Fault], timeout: float) -> None:
+    """Until every fault of `batch` has taken effect (bounded: a fault that never settles
+    is recorded as such by its own task, and the run goes on)."""
+    with contextlib.suppress(TimeoutError):
+        async with asyncio.timeout(timeout):
+            for fault in batch:
+                await fault.settled.wait()
+
+
+async def _go_on(ctx: Context, hold_at: float | None) -> None:
+    """Let the (paused) world's clock go on, to be held again at `hold_at` if given."""
+    swarm, session = ctx.swarm, ctx.observer.session
+    token = {"token": swarm.launcher.admin_token}
+    try:
+        if hold_at is not None:
+            await admin_patiently(session, swarm.keys, "pause_at", {**token, "t": hold_at}, 60.0)
+        await admin_patiently(session, swarm.keys, "resume", token, 60.0)
+    except RuntimeError as exc:
+        raise ChaosError(str(exc)) from exc
 
 
 def _progress(obs: Observer, wall: float) -> None:

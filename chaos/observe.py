@@ -132,7 +132,16 @@ class Observer:
     # queries ----------------------------------------------------------------------------------
     @property
     def sim_t(self) -> float:
-        return float(self.metrics.get("t", 0.0))
+        """The world's latest simulated time: from metrics, or where it paused since."""
+        t = float(self.metrics.get("t", 0.0))
+        paused = self.paused_at(self.metrics_wall)
+        return paused.t if paused is not None else t
+
+    def paused_at(self, since: float) -> Event | None:
+        """The latest `paused_at` event (the clock held at a time it was asked to stop at)
+        stamped at or after `since`."""
+        found = [ev for ev in self.events if ev.name == "paused_at" and ev.wall >= since]
+        return found[-1] if found else None
 
     def world_up(self) -> bool:
         return bool(self.world_token) and self.world_token[-1][1]

@@ -23,6 +23,7 @@ from typing import Any
 import zenoh
 
 from clustering.strategies import STRATEGIES
+from robotics.ctl import admin_patiently
 from robotics.launcher import Launcher
 from robotics.radio import add_radio_arguments, radio_flags
 from world import net
@@ -204,7 +205,9 @@ async def run(args: argparse.Namespace) -> int:
             starting.cancel()
             return 130
         starting.result()
-        await _admin(session, keys, launcher.admin_token, "resume")
+        await admin_patiently(
+            session, keys, "resume", {"token": launcher.admin_token}, REGISTER_WAIT_S
+        )
         while not stop.is_set():
             progress.changed.clear()
             try:
@@ -345,24 +348,6 @@ async def _start_robots(
         await _until_registered(session, keys, launcher, rid)
 
 
-async def _admin(session: zenoh.Session, keys: Keys, token: str, op: str) -> dict[str, Any]:
-    """An admin operation; asked again while the world is still starting and not answering."""
-    deadline = time.monotonic() + REGISTER_WAIT_S
-    while True:
-        replies = await net.query(session, keys.admin(op), dumps({"token": token}), timeout=10.0)
-        if replies and replies[0].ok is not None:
-            data: dict[str, Any] = json.loads(replies[0].ok.payload.to_bytes())
-            return data
-        if replies and replies[0].err is not None:
-            text = replies[0].err.payload.to_string()
-            if text.startswith("{"):  # the world's own errors are JSON
-                raise RuntimeError(f"the world refused admin {op}: {text}")
-            # Zenoh's own "Timeout": a world too busy to answer in time (a loaded machine).
-        if time.monotonic() > deadline:
-            raise RuntimeError(f"the world did not answer admin {op}")
-        await asyncio.sleep(0.1)
-
-
 async def _until_registered(
     session: zenoh.Session, keys: Keys, launcher: Launcher, robot_id: int
 ) -> None:
@@ -375,7 +360,7 @@ async def _until_registered(
     while time.monotonic() < deadline:
         if f"robot {robot_id}" not in launcher.alive():
             raise RuntimeError(f"robot {robot_id} exited before it registered")
-        status = await _admin(session, keys, launcher.admin_token, "status")
+        status = await admin_patiently(session, keys, "status", {}, REGISTER_WAIT_S)
         if any(r["id"] == robot_id and r["status"] == "alive" for r in status["robots"]):
             return
         await asyncio.sleep(0.05)

@@ -8,6 +8,7 @@ import contextlib
 import json
 import os
 import sys
+import time
 from typing import Any
 
 import zenoh
@@ -68,6 +69,27 @@ async def admin(
         raise RuntimeError(reply.err.payload.to_bytes().decode() if reply.err else "refused")
     data: dict[str, Any] = json.loads(reply.ok.payload.to_bytes())
     return data
+
+
+async def admin_patiently(
+    session: zenoh.Session, keys: Keys, op: str, fields: dict[str, Any], wait_s: float
+) -> dict[str, Any]:
+    """An admin operation, asked again for up to `wait_s` while the world is still starting
+    and not answering, or answers Zenoh's own "Timeout" (too busy, on a loaded machine).
+    The world's own refusals (JSON errors) raise RuntimeError at once."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        replies = await net.query(session, keys.admin(op), dumps(fields), timeout=10.0)
+        if replies and replies[0].ok is not None:
+            data: dict[str, Any] = json.loads(replies[0].ok.payload.to_bytes())
+            return data
+        if replies and replies[0].err is not None:
+            text = replies[0].err.payload.to_string()
+            if text.startswith("{"):
+                raise RuntimeError(f"the world refused admin {op}: {text}")
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"the world did not answer admin {op} within {wait_s:.0f} s")
+        await asyncio.sleep(0.1)
 
 
 async def list_robots(session: zenoh.Session, keys: Keys) -> list[dict[str, Any]]:

@@ -121,6 +121,7 @@ ADMIN_OPS = (
     "remove_cubes",
     "checkpoint",
     "pause",
+    "pause_at",
     "resume",
     "speed",
     "snapshot",

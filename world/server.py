@@ -82,6 +82,9 @@ class WorldServer:
         self._expected: set[int] = set()
         self._barrier = asyncio.Event()
         self._unpaused = asyncio.Event()
+        self._pause_at: float | None = None
+        """Admin `pause_at`: the clock stops exactly there (a harness injecting a fault at
+        a simulated time, so that seeded lockstep runs with faults repeat too)."""
         if not config.start_paused:
             self._unpaused.set()
         self._stop = asyncio.Event()
@@ -242,12 +245,24 @@ class WorldServer:
             return  # a pause ends the round without advancing: no robot sees time move mid-tick
         if not self._expected:
             self._advance(1)  # an empty world keeps realtime pace, one step per dt / speed
+            self._pause_if_due()
             return
         dt = self.sim.dt
         requests = [t for t in self._acks.values() if t is not None]
         target = min(requests) if requests else self.sim.t + self.config.max_skip
+        if self._pause_at is not None:
+            target = min(target, self._pause_at)
         target = min(max(target, self.sim.t + dt), self.sim.t + max(self.config.max_skip, dt))
         self._advance(max(1, math.ceil((target - self.sim.t) / dt - 1e-6)))
+        self._pause_if_due()
+
+    def _pause_if_due(self) -> None:
+        if self._pause_at is None or self.sim.t < self._pause_at - 1e-9:
+            return
+        self._pause_at = None
+        self._unpaused.clear()
+        self._barrier.set()
+        self.event("paused_at", detail={"t": self.sim.t})
 
     async def _realtime_slice(self) -> None:
         now = time.monotonic()
@@ -261,8 +276,13 @@ class WorldServer:
             self._wall0, self._sim0 = now, self.sim.t
             target = self.sim.t
         steps = int((target - self.sim.t) / self.sim.dt + 1e-9)
+        if self._pause_at is not None:
+            steps = min(
+                steps, max(0, math.ceil((self._pause_at - self.sim.t) / self.sim.dt - 1e-6))
+            )
         if steps:
             self._advance(steps)
+        self._pause_if_due()
         self._publish_clock()
         due = (self.sim.t + self.sim.dt - self._sim0) / self.speed + self._wall0
         await asyncio.sleep(max(0.005, due - time.monotonic()))
@@ -695,6 +715,9 @@ class WorldServer:
         elif op == "pause":
             self._unpaused.clear()
             self._barrier.set()
+        elif op == "pause_at":
+            self._pause_at = get_float(msg, "t", lo=0.0, hi=1e12)
+            self._pause_if_due()
         elif op == "resume":
             self._unpaused.set()
         elif op == "speed":

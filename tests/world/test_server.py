@@ -196,6 +196,7 @@ async def test_malformed_input_is_an_error_reply_not_an_internal_error(
 
 ADMIN_OPS_WITH_ARGS: list[tuple[str, dict[str, Any]]] = [
     ("pause", {}),
+    ("pause_at", {"t": 1.0}),
     ("resume", {}),
     ("speed", {"speed": 2.0}),
     ("add_cubes", {"poses": [[1.0, 1.0, 0.0]]}),
@@ -270,6 +271,36 @@ async def test_admin_with_the_token_works(world: RunningWorld, tmp_path: Path) -
 
     with pytest.raises(ReplyError, match="unknown admin operation"):
         await world.admin(c, "explode")
+
+
+async def test_pause_at_stops_the_lockstep_clock_exactly_there(world_factory: WorldFactory) -> None:
+    """A robot asking for a far tick lets the world skip ahead; `pause_at` still stops the
+    clock on the step it names, never past it, and `resume` goes on from there."""
+    world = await world_factory(EMPTY, straggler_timeout=30.0, max_skip=2.0)
+    c = world.client()
+    events = Watch(c, world.keys.events)
+    async with RobotClient(c, world.keys, 1, next_t=lambda clock: clock["t"] + 1.5) as robot:
+        await robot.register(pose=[1.0, 1.0, 0.0])
+        await robot.wait_clock(lambda clock: clock["t"] > 0.0)
+        stop = round(world.sim.t + 2.345, 6)
+        reply = await world.admin(c, "pause_at", t=stop)
+        assert reply["ok"] and not reply["paused"]
+        event = await events.wait_for(lambda e: e["event"] == "paused_at")
+        expected = math.ceil(stop / world.sim.dt - 1e-6) * world.sim.dt
+        assert event["detail"]["t"] == pytest.approx(expected, abs=1e-9)
+        assert await assert_steady(lambda: world.sim.t) == pytest.approx(expected, abs=1e-9)
+        assert (await world.admin(c, "status"))["paused"]
+        await world.admin(c, "resume")
+        await robot.wait_clock(lambda clock: clock["t"] > expected + 1.0 and not clock["paused"])
+        # A time already passed pauses at once.
+        passed = await world.admin(c, "pause_at", t=0.0)
+        assert passed["paused"]
+        with pytest.raises(ReplyError, match="PayloadError"):
+            await world.admin(c, "pause_at", t=-1.0)
+        with pytest.raises(ReplyError, match="PayloadError"):
+            await world.admin(c, "pause_at", t="soon")
+        with pytest.raises(ReplyError, match="PayloadError"):
+            await world.admin(c, "pause_at")
 
 
 async def test_pause_does_not_cut_a_lockstep_round_short(world_factory: WorldFactory) -> None:
