@@ -202,6 +202,8 @@ async def _play(
                 paused = obs.paused_at(go_on_wall)
                 t = paused.t if paused is not None else min(t, pending[0].at - 1e-6)
             batch: list[Fault] = []
+            if holds and pending and pending[0].at <= t + 1e-9:
+                await _at_rest(ctx, cfg.fault_timeout)
             while pending and pending[0].at <= t + 1e-9:
                 fault = faults.make(pending.pop(0))
                 fired.append((fault, asyncio.create_task(fault.run(ctx), name=fault.spec.kind)))
@@ -252,6 +254,22 @@ async def _settle(batch: list[Fault], timeout: float) -> None:
         async with asyncio.timeout(timeout):
             for fault in batch:
                 await fault.settled.wait()
+
+
+async def _at_rest(ctx: Context, timeout: float) -> None:
+    """Until every robot has acked the paused tick: none is mid-way through a request a
+    fault could cut, whichever way the processes happen to be scheduled."""
+    swarm, session = ctx.swarm, ctx.observer.session
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            status = await admin_patiently(session, swarm.keys, "status", {}, timeout)
+        except RuntimeError as exc:
+            raise ChaosError(str(exc)) from exc
+        if status.get("quiescent"):
+            return
+        await asyncio.sleep(0.05)
+    log.warning("robots still busy %.0f s after the clock was held; injecting anyway", timeout)
 
 
 async def _go_on(ctx: Context, hold_at: float | None) -> None:

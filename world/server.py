@@ -215,13 +215,7 @@ class WorldServer:
 
     async def _lockstep_round(self) -> None:
         """One barrier round: publish the tick, wait for acks, skip to the earliest request."""
-        self.seq += 1
-        self._acks = {}
-        self._expected = {
-            rid
-            for rid, rec in self.sim.robots.items()
-            if rec.status == ALIVE and rid not in self.stragglers
-        }
+        self._new_tick()
         self._barrier.clear()
         self._publish_clock()
         if self._expected:
@@ -256,12 +250,26 @@ class WorldServer:
         self._advance(max(1, math.ceil((target - self.sim.t) / dt - 1e-6)))
         self._pause_if_due()
 
+    def _new_tick(self) -> None:
+        self.seq += 1
+        self._acks = {}
+        self._expected = {
+            rid
+            for rid, rec in self.sim.robots.items()
+            if rec.status == ALIVE and rid not in self.stragglers
+        }
+
     def _pause_if_due(self) -> None:
         if self._pause_at is None or self.sim.t < self._pause_at - 1e-9:
             return
         self._pause_at = None
         self._unpaused.clear()
         self._barrier.set()
+        if self.config.mode == "lockstep":
+            # A tick of its own for the paused time (published by the main loop): robots
+            # ack it once they are done with it, and `status` says when all have (quiescent),
+            # so whoever paused can act on a swarm at rest.
+            self._new_tick()
         self.event("paused_at", detail={"t": self.sim.t})
 
     async def _realtime_slice(self) -> None:
@@ -740,6 +748,7 @@ class WorldServer:
             "mode": self.config.mode,
             "speed": self.speed,
             "paused": not self._unpaused.is_set(),
+            "quiescent": self._expected <= self._acks.keys(),
             "cubes": len(self.sim.arena.cubes),
             "robots": [
                 {"id": rid, "status": r.status, "token": rid in self.live_tokens}

@@ -21,9 +21,10 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 JOIN_TARGET_S = 2.0
 JOIN_LIMIT_S = 6.0
 """The target is 2 s; a loaded 2-core CI machine gets this margin (the figure is printed)."""
-CLUSTER_LIMIT_S = 3000.0
-"""Simulated seconds for the survivors to finish; 2 robots cluster this arena in 180 to
-730 s without faults (README, "Clustering")."""
+CLUSTER_LIMIT_S = 1500.0
+"""Simulated seconds for the survivors to finish.  Seeded chaos runs repeat exactly (the
+harness holds the lockstep clock at each fault), so this is a margin for code changes, not
+for luck: the kill-half run clusters at 564 s and the world-kill run at 213 s."""
 PATIENT_S = 15.0
 """Straggler timeout of the clustering runs, as swarm-demo's: a robot merely slow on a
 loaded machine is waited for, so the run depends less on load (a dead one goes with its

@@ -290,6 +290,9 @@ async def test_pause_at_stops_the_lockstep_clock_exactly_there(world_factory: Wo
         assert event["detail"]["t"] == pytest.approx(expected, abs=1e-9)
         assert await assert_steady(lambda: world.sim.t) == pytest.approx(expected, abs=1e-9)
         assert (await world.admin(c, "status"))["paused"]
+        # The paused time is a tick of its own: once the robot has acked it, it is at rest.
+        await wait_until(lambda: world.server.status()["quiescent"])
+        assert robot.clocks[-1]["paused"] and robot.clocks[-1]["t"] == pytest.approx(expected)
         await world.admin(c, "resume")
         await robot.wait_clock(lambda clock: clock["t"] > expected + 1.0 and not clock["paused"])
         # A time already passed pauses at once.
