@@ -167,6 +167,28 @@ def test_detected_distance_and_side_match_truth(
     assert sighting.end - sighting.start + 1 >= tables.min_cube_px[sighting.row]
 
 
+@pytest.mark.parametrize("gap", [0.08, 0.095, 0.15])
+def test_a_cube_in_front_of_a_wall_reads_at_its_true_distance(
+    tables: DistanceTables, gap: float
+) -> None:
+    """Wall cubes are not misreadings: a cube `gap` from the border wall, seen with sensor
+    noise from 0.2 and 0.3 m at up to 80 degrees off the wall's normal, reads within 2 cm
+    (docs/decisions.md, "Where wall cubes come from")."""
+    cube = (1.0, 2.0 - gap)
+    sim = Simulation(Scenario(cubes=(Pose(cube[0], cube[1], 0.3),)))
+    world = sim.scene()
+    rng = np.random.default_rng(5)
+    for dist in (0.20, 0.30):
+        for off_normal in range(-80, 81, 20):
+            a = math.radians(90 + off_normal)
+            x, y = cube[0] - dist * math.cos(a), cube[1] - dist * math.sin(a)
+            image = render(CAM, x, y, a, world, sim.noise.camera_sigma, rng)
+            sighting = detect_cube(image, tables, FILTER)
+            assert sighting is not None, (gap, dist, off_normal)
+            read = math.hypot(sighting.forward, sighting.left)
+            assert read == pytest.approx(dist, abs=0.02), (gap, dist, off_normal)
+
+
 def test_detection_in_a_simulated_arena_with_noise(tables: DistanceTables) -> None:
     """Through Simulation.scene and camera noise, at a pose away from the origin."""
     robot = Pose(0.8, 0.7, math.radians(35))
