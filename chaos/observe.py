@@ -52,6 +52,7 @@ class Observer:
     clustered_at: float | None = None
     """Simulated time of the first metrics message with all cubes in one cluster."""
     rejected: int = 0
+    _last_pause: Event | None = None
     _changed: asyncio.Event = field(default_factory=asyncio.Event)
     _declared: list[Any] = field(default_factory=list)
 
@@ -101,6 +102,8 @@ class Observer:
                 detail if isinstance(detail, dict) else {},
             )
         )
+        if msg["event"] == "paused_at":
+            self._last_pause = self.events[-1]
         if msg["event"] == "world_started" and self.on_world_started is not None:
             self.on_world_started()
         self._changed.set()
@@ -140,8 +143,8 @@ class Observer:
     def paused_at(self, since: float) -> Event | None:
         """The latest `paused_at` event (the clock held at a time it was asked to stop at)
         stamped at or after `since`."""
-        found = [ev for ev in self.events if ev.name == "paused_at" and ev.wall >= since]
-        return found[-1] if found else None
+        last = self._last_pause
+        return last if last is not None and last.wall >= since else None
 
     def world_up(self) -> bool:
         return bool(self.world_token) and self.world_token[-1][1]
