@@ -13,21 +13,24 @@ Steps, as numbered in the thesis:
 8. if stopped by an obstacle with the cluster point behind, drive round the other way;
    still not lined up within 60 degrees, leave the cube (see `_go_round`);
 9. push the cube along a curve to the cluster point.
-While pushing, a cube that is no longer in front (PSD and camera) is lost; the robot
+A cube with too little room behind it for steps 5 to 8, near a wall, is pushed along the
+wall first and off it at a shallow angle: the re-designed approach of thesis chapter 8
+(`clustering.walls`).  While pushing, a cube that is no longer in front (PSD and camera) is lost; the robot
 backs up and looks 20 degrees to either side to find it again, or gives up.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 
 import numpy as np
 
-from clustering import motion
+from clustering import motion, walls
 from clustering.behavior import Behavior, Result, Status
 from clustering.cluster import ClusterPoint, angle_at_cube_deg, scan_density
-from clustering.sir import SIR, CubeEstimate
+from clustering.sir import SIR, CubeEstimate, Pose2
 from robotics.runtime import Devices
 
 log = logging.getLogger("swarm.robot")
@@ -61,6 +64,10 @@ CIRCLE_CLEAR_M = 0.10
 """Going round a cube, anything this near on a front or front-side PSD ends the circle:
 a cube beside the circled one would be swept along (into a wall, in recorded runs).  The
 PSDs read too far below 6 cm (thesis 2.1), so a tighter threshold would miss it."""
+WAYPOINT_CLEAR_M = 0.08
+"""Driving to a waypoint round a cube near a wall, an obstacle this near ends the move."""
+OFF_WALL_LEGS = 4
+"""Legs of the push off a wall: a cube just off it needs three (`walls.plan_along_wall`)."""
 PUSH_TIMEOUT_S = 90.0
 """Longest push (step 9); pushing across the whole arena takes about 25 s, so a push that
 goes on longer is stuck somehow, and the robot had better explore again."""
@@ -100,6 +107,15 @@ class Pusher(Behavior):
         cube = await self._relocate()
         if cube is None:
             return Result.GAVE_UP
+        try:
+            wall = await self._wall_behind(cube)
+        except walls.Corner:
+            return await self._leave(cube, "in a corner")
+        if wall is not None:
+            off = await self._off_the_wall(cube, wall)
+            if isinstance(off, Result):
+                return off
+            cube = off
         if angle_at_cube_deg(self.sir.pose, (cube.x, cube.y), (0.0, 0.0)) >= ALIGNED_DEG:
             outcome = await self._go_round(cube)  # steps 5 to 8
             if outcome is not None:
@@ -195,6 +211,77 @@ class Pusher(Behavior):
                 return motion.Outcome.DONE
         return motion.Outcome.OBSTACLE
 
+    async def _wall_behind(self, cube: CubeEstimate) -> walls.WallStretch | None:
+        """The stretch of wall within `walls.ROOM_M` of the cube, from a fresh frame."""
+        frame = await self.d.camera.frame()
+        state = await self.d.drive.state()
+        pose = Pose2(state.x, state.y, state.theta_deg)
+        feet = walls.wall_feet(frame.image, self.sir.tables, self.d.image_filter)
+        seen = np.array([pose.to_global(f, left) for f, left in feet]).reshape(-1, 2)
+        return walls.wall_behind(seen, (cube.x, cube.y), walls.ROOM_M)
+
+    async def _off_the_wall(
+        self, cube: CubeEstimate, wall: walls.WallStretch
+    ) -> Result | CubeEstimate:
+        """Thesis chapter 8: push a cube near a wall off it, in legs along the wall.
+
+        The wall is seen once; after each leg the cube's gap to it comes from a fresh
+        sighting and dead reckoning, as the wall near the cube is then often out of view.
+
+        Returns the cube sighted afresh once it has room behind it, for steps 4 to 9 to
+        take on; or how the behaviour ended (delivered along the wall to a cluster point
+        near it, or failed)."""
+        d, sir = self.d, self.sir
+        for _ in range(OFF_WALL_LEGS):
+            if wall.gap < walls.FLUSH_M:
+                return await self._leave(cube, "against a wall")
+            plan = walls.plan_along_wall((sir.pose.x, sir.pose.y), (cube.x, cube.y), wall, (0, 0))
+            log.debug("robot %d: cube %.3f m off a wall, pushing it off", d.robot_id, wall.gap)
+            for i, (x, y) in enumerate(plan.waypoints):
+                if await self._face(x, y) is motion.Outcome.STALLED:
+                    return Result.STALLED
+                last = i == len(plan.waypoints) - 1
+                out = await motion.straight(
+                    d, sir, sir.pose.distance(x, y), SPEED, None if last else WAYPOINT_CLEAR_M
+                )
+                if out is not motion.Outcome.DONE:
+                    return Result.STALLED if out is motion.Outcome.STALLED else Result.OBSTACLE
+            await self._face(cube.x, cube.y)
+            found = await self._relocate()
+            if found is None:
+                return Result.GAVE_UP
+            if plan.leg is None:
+                return await self._push(found)
+            await self._face(found.x, found.y)
+            reach = sir.pose.distance(found.x, found.y) - CONTACT_M + plan.leg
+            if await motion.straight(d, sir, reach, PUSH_SPEED) is motion.Outcome.STALLED:
+                return Result.STALLED
+            await motion.straight(d, sir, -BACK_OFF_M, SPEED)
+            sighted = await self._relocate()
+            if sighted is None:
+                return Result.CUBE_LOST
+            cube = sighted
+            gap = wall.gap_of(cube.x, cube.y)
+            if gap >= walls.CLEAR_OF_WALL_M:
+                return cube
+            wall = dataclasses.replace(wall, gap=gap)
+        return Result.GAVE_UP
+
+    async def _leave(self, cube: CubeEstimate, why: str) -> Result:
+        """Leave a cube that cannot be pushed anywhere useful, facing away from it."""
+        log.debug(
+            "robot %d: leaving the cube at (%.2f, %.2f), %s", self.d.robot_id, cube.x, cube.y, why
+        )
+        await self._turn_away()
+        return Result.GAVE_UP
+
+    async def _turn_away(self) -> None:
+        await motion.turn(
+            self.d,
+            self.sir,
+            float(self.rng.choice([-1.0, 1.0])) * float(self.rng.uniform(120, 180)),
+        )
+
     async def _push(self, cube: CubeEstimate) -> Result:
         d, sir = self.d, self.sir
         if await self._face(cube.x, cube.y) is motion.Outcome.STALLED:
@@ -270,7 +357,5 @@ class Pusher(Behavior):
             if scan.centre is not None and math.hypot(*scan.centre) < 0.3:
                 self.cluster.measured(scan.spread)
                 await self.cluster.shift(d, sir, *scan.centre)
-        await motion.turn(
-            d, sir, float(self.rng.choice([-1.0, 1.0])) * float(self.rng.uniform(120, 180))
-        )
+        await self._turn_away()
         return Result.DONE

@@ -1,0 +1,141 @@
+"""Walls in the image and the push of a cube off a wall (thesis 3.2, chapter 8)."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+
+from clustering import walls
+from clustering.behavior import Status
+from clustering.cluster import ClusterPoint
+from clustering.pusher import Pusher
+from clustering.sir import SIR
+from clustering.vision import default_tables
+from clustering.walls import Corner, WallStretch, plan_along_wall, wall_behind, wall_feet
+from robotics.imagefilter import ImageFilter
+from tests.helpers import RunningWorld
+from world.camera import render
+from world.model import NoiseModel, Pose, RobotModel, Scenario
+from world.sim import Simulation
+
+CAM = RobotModel().camera
+TABLES = default_tables()
+FILTER = ImageFilter()
+
+
+def seen_feet(
+    cube: tuple[float, float], dist: float, heading_deg: float
+) -> npt.NDArray[np.float64]:
+    """Wall feet in arena coordinates, seen with camera noise from `dist` before the cube."""
+    sim = Simulation(Scenario(cubes=(Pose(cube[0], cube[1], 0.3),)))
+    a = math.radians(heading_deg)
+    x, y = cube[0] - dist * math.cos(a), cube[1] - dist * math.sin(a)
+    image = render(CAM, x, y, a, sim.scene(), sim.noise.camera_sigma, np.random.default_rng(5))
+    feet = wall_feet(image, TABLES, FILTER)
+    c, s = math.cos(a), math.sin(a)
+    return np.stack([x + c * feet[:, 0] - s * feet[:, 1], y + s * feet[:, 0] + c * feet[:, 1]], 1)
+
+
+@pytest.mark.parametrize("gap", [0.05, 0.09, 0.15])
+@pytest.mark.parametrize("off_normal", [-20, 0, 30, 60, 80])
+def test_the_wall_behind_a_cube_is_found_where_it_is(gap: float, off_normal: int) -> None:
+    """The top wall (y = 2) seen past a cube `gap` off it, from the Pusher's 0.30 m."""
+    cube = (1.0, 2.0 - gap)
+    feet = seen_feet(cube, 0.30, 90 + off_normal)
+    assert len(feet) > 40  # most columns show the wall's foot
+    assert float(np.median(np.abs(feet[:, 1] - 2.0))) < 0.015
+    wall = wall_behind(feet, cube, walls.ROOM_M)
+    assert wall is not None
+    assert wall.gap == pytest.approx(gap, abs=0.02)
+    assert wall.normal[1] < -0.97  # pointing from the wall down to the cube
+
+
+def test_no_wall_is_reported_behind_a_cube_in_the_open() -> None:
+    assert wall_behind(seen_feet((1.0, 1.4), 0.30, 90), (1.0, 1.4), walls.ROOM_M) is None
+
+
+@pytest.mark.parametrize("heading_deg", [180, 200, 225, 250])
+def test_a_cube_in_a_corner_is_told_from_one_at_a_wall(heading_deg: int) -> None:
+    cube = (0.1, 0.1)
+    with pytest.raises(Corner):
+        wall_behind(seen_feet(cube, 0.30, heading_deg), cube, walls.ROOM_M)
+
+
+def test_a_push_leg_starts_on_the_wall_side_of_the_cube_away_from_the_target() -> None:
+    """Cube 12 cm below the top wall, target down and to the left: the robot starts on the
+    cube's right, LANE_M off the wall, so that the line through both centres leaves the
+    wall; and it gets there from farther out."""
+    wall = WallStretch(0.12, (0.0, -1.0), (1.0, 0.0), (0.0, 2.0))
+    cube = (1.0, 1.88)
+    plan = plan_along_wall((1.0, 1.58), cube, wall, (0.3, 1.0))
+    start = plan.waypoints[-1]
+    assert 2.0 - start[1] == pytest.approx(walls.LANE_M)
+    assert math.dist(start, cube) == pytest.approx(walls.START_M)
+    assert start[0] > cube[0]
+    assert plan.waypoints[-2] == pytest.approx((start[0], start[1] - walls.SWING_M))
+    assert plan.leg == walls.LEG_M
+
+
+def test_the_angle_off_the_wall_grows_with_the_room_and_is_bounded() -> None:
+    def off_deg(gap: float) -> float:
+        wall = WallStretch(gap, (0.0, -1.0), (1.0, 0.0), (0.0, 2.0))
+        start = plan_along_wall((1.0, 1.5), (1.0, 2.0 - gap), wall, (0.3, 1.0)).waypoints[-1]
+        return math.degrees(math.atan2(start[1] - (2.0 - gap), start[0] - 1.0))
+
+    angles = [off_deg(gap) for gap in (walls.FLUSH_M, 0.11, 0.13, 0.19)]
+    assert angles == sorted(angles) and angles[0] > 5.0
+    assert angles[-1] == pytest.approx(walls.MAX_OFF_WALL_DEG)
+
+
+def test_a_cluster_point_along_the_wall_gets_the_cube_pushed_along_it() -> None:
+    wall = WallStretch(0.12, (0.0, -1.0), (1.0, 0.0), (0.0, 2.0))
+    plan = plan_along_wall((1.0, 1.58), (1.0, 1.88), wall, (0.2, 1.85))
+    assert plan.leg is None
+    assert plan.waypoints[-1][0] > 1.0
+
+
+def test_the_route_goes_out_round_a_cube_it_would_otherwise_hit() -> None:
+    """The robot beside the cube on the target's side: a straight leg to the start would
+    cross the cube, so the route goes out from the wall first; no leg comes near it."""
+    wall = WallStretch(0.12, (0.0, -1.0), (1.0, 0.0), (0.0, 2.0))
+    cube, robot = (1.0, 1.88), (0.72, 1.80)
+    plan = plan_along_wall(robot, cube, wall, (0.5, 1.0))
+    assert len(plan.waypoints) == 3
+    legs = zip((robot, *plan.waypoints), plan.waypoints, strict=False)
+    for a, b in legs:
+        assert walls._clearance(np.array(a), np.array(b), np.array(cube)) >= walls.CLEAR_M
+
+
+async def test_a_pusher_brings_a_cube_off_a_wall_to_its_cluster(
+    world_factory, robot_factory
+) -> None:  # type: ignore[no-untyped-def]
+    """End to end in a lockstep world: a cube 9 cm below the top wall, the robot 0.45 m in
+    front of it, the cluster point 0.8 m away from the wall and to the side.  The go-round
+    of 6.2.3 has no room there; pushed along the wall and off it, the cube arrives."""
+    cube = (1.0, 1.91)
+    scenario = Scenario(width=2.0, height=2.0, noise=NoiseModel.off(), cubes=(Pose(*cube, 0.0),))
+    world: RunningWorld = await world_factory(scenario)
+    devices = await robot_factory(world, 1, pose=(1.1, 1.47, math.radians(100)))
+    sir = SIR(devices, default_tables())
+    sir_task = asyncio.create_task(sir.run())
+    try:
+        await sir.poll()
+        cluster = ClusterPoint()
+        here = sir.pose  # the cluster point (0.5, 1.1) in the arena, in the own frame
+        th = math.radians(here.theta_deg) - math.radians(100)
+        dx, dy = 0.5 - 1.1, 1.1 - 1.47
+        gx = here.x + math.cos(th) * dx - math.sin(th) * dy
+        gy = here.y + math.sin(th) * dx + math.cos(th) * dy
+        await cluster.adopt(devices, sir, gx, gy, 10.0, founded_at=devices.timer.now())
+        assert await sir.look() is not None
+        pusher = Pusher(devices, sir, cluster, Status(1, "implicit"), np.random.default_rng(1))
+        await pusher.run()
+    finally:
+        sir_task.cancel()
+    ((x, y, _),) = world.sim.truth()["cubes"]
+    assert 2.0 - y > walls.ROOM_M
+    assert math.hypot(x - 0.5, y - 1.1) < 0.25
