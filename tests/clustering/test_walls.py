@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+from collections.abc import Awaitable, Callable
 
 import numpy as np
 import numpy.typing as npt
@@ -18,6 +19,7 @@ from clustering.vision import default_tables
 from clustering.walls import Corner, WallStretch, plan_along_wall, wall_behind, wall_feet
 from robotics.imagefilter import ImageFilter
 from tests.helpers import RunningWorld
+from tests.robotics.conftest import RobotFactory
 from world.camera import render
 from world.model import NoiseModel, Pose, RobotModel, Scenario
 from world.sim import Simulation
@@ -111,14 +113,14 @@ def test_the_route_goes_out_round_a_cube_it_would_otherwise_hit() -> None:
 
 
 async def test_a_pusher_brings_a_cube_off_a_wall_to_its_cluster(
-    world_factory, robot_factory
-) -> None:  # type: ignore[no-untyped-def]
+    world_factory: Callable[..., Awaitable[RunningWorld]], robot_factory: RobotFactory
+) -> None:
     """End to end in a lockstep world: a cube 9 cm below the top wall, the robot 0.45 m in
     front of it, the cluster point 0.8 m away from the wall and to the side.  The go-round
     of 6.2.3 has no room there; pushed along the wall and off it, the cube arrives."""
     cube = (1.0, 1.91)
     scenario = Scenario(width=2.0, height=2.0, noise=NoiseModel.off(), cubes=(Pose(*cube, 0.0),))
-    world: RunningWorld = await world_factory(scenario)
+    world = await world_factory(scenario)
     devices = await robot_factory(world, 1, pose=(1.1, 1.47, math.radians(100)))
     sir = SIR(devices, default_tables())
     sir_task = asyncio.create_task(sir.run())
