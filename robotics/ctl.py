@@ -15,7 +15,7 @@ import zenoh
 
 from robotics import watch
 from world import net
-from world.argtypes import positive
+from world.argtypes import non_negative, positive
 from world.errors import PayloadError
 from world.protocol import Keys, dumps, robot_id_from_key
 
@@ -38,10 +38,18 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("stop", help="shut a robot process down gracefully (needs the token)")
     s.add_argument("--id", type=int, required=True)
     w = sub.add_parser(
-        "world", help="world admin: status, pause, resume, speed, snapshot, checkpoint"
+        "world",
+        help="world admin: status, pause, pause_at, resume, speed, snapshot, checkpoint",
     )
-    w.add_argument("op", choices=("status", "pause", "resume", "speed", "snapshot", "checkpoint"))
-    w.add_argument("value", nargs="?", help="speed factor, or the snapshot/checkpoint path")
+    w.add_argument(
+        "op",
+        choices=("status", "pause", "pause_at", "resume", "speed", "snapshot", "checkpoint"),
+    )
+    w.add_argument(
+        "value",
+        nargs="?",
+        help="speed factor, simulated seconds to pause at, or the snapshot/checkpoint path",
+    )
     pw = sub.add_parser("watch", help="print a progress line every SIM_SECONDS, and events")
     pw.add_argument(
         "--every",
@@ -156,7 +164,9 @@ async def run(args: argparse.Namespace) -> int:
         else:
             fields: dict[str, Any] = {"token": token}
             if args.op == "speed":
-                fields["speed"] = float(args.value)
+                fields["speed"] = args.value
+            elif args.op == "pause_at":
+                fields["t"] = args.value
             elif args.op in ("snapshot", "checkpoint") and args.value:
                 fields["path"] = os.path.abspath(args.value)
             print(json.dumps(await admin(session, keys, args.op, fields), indent=1))
@@ -169,11 +179,20 @@ async def run(args: argparse.Namespace) -> int:
     return 0
 
 
+NUMERIC_OPS = {"speed": positive, "pause_at": non_negative}
+"""World operations whose value is a number, with its check."""
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    if args.command == "world" and args.op == "speed" and not args.value:
-        print("swarm-ctl: world speed needs a value", file=sys.stderr)
-        return 2
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command == "world" and args.op in NUMERIC_OPS:
+        if args.value is None:
+            parser.error(f"world {args.op} needs a value")
+        try:
+            args.value = NUMERIC_OPS[args.op](args.value)
+        except argparse.ArgumentTypeError as exc:
+            parser.error(f"world {args.op}: {exc}")
     return asyncio.run(run(args))
 
 

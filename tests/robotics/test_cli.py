@@ -10,7 +10,7 @@ import pytest
 from clustering.main import EXIT_ZENOH, build_parser
 from tests.helpers import free_port
 from tests.robotics.conftest import RobotFactory
-from tests.robotics.support import EMPTY, executable, run_cli
+from tests.robotics.support import EMPTY, executable, poll, run_cli
 from world.sim import ALIVE
 
 pytestmark = pytest.mark.slow
@@ -89,3 +89,41 @@ async def test_unreachable_endpoint_exits_with_status_3() -> None:
     assert f"no Zenoh peer or router reachable at {endpoint} after 2 s" in done.stderr
     assert "Traceback" not in done.stderr
     assert 2.0 <= done.wall < 15.0
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["world", "speed"], "world speed needs a value"),
+        (["world", "speed", "fast"], "world speed: 'fast' is not a number"),
+        (["world", "pause_at", "-3"], "world pause_at: '-3' must be a non-negative number"),
+        (["world", "reboot"], "invalid choice: 'reboot'"),
+    ],
+)
+async def test_swarm_ctl_refuses_bad_world_operations_before_connecting(
+    argv: list[str], needle: str
+) -> None:
+    done = await run_cli(executable("swarm-ctl"), *argv)
+    assert done.rc == 2, (done.rc, done.stderr)
+    assert needle in done.stderr and "usage: swarm-ctl" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+async def test_swarm_ctl_pauses_a_lockstep_world_at_a_simulated_time(world_factory) -> None:
+    world = await world_factory(EMPTY, start_paused=True)
+    done = await run_cli(
+        executable("swarm-ctl"),
+        "--world",
+        world.keys.world,
+        "--connect",
+        world.endpoint,
+        "--token",
+        world.token,
+        "world",
+        "pause_at",
+        "2.5",
+    )
+    assert done.rc == 0, done.stderr
+    assert (await world.admin(world.client(), "resume"))["ok"]
+    await poll(lambda: world.sim.t > 0 and world.server.status()["paused"], every=0.02)
+    assert world.sim.t == pytest.approx(2.5)
