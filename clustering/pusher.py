@@ -237,15 +237,23 @@ class Pusher(Behavior):
                 return await self._leave(cube, "against a wall")
             plan = walls.plan_along_wall((sir.pose.x, sir.pose.y), (cube.x, cube.y), wall, (0, 0))
             log.debug("robot %d: cube %.3f m off a wall, pushing it off", d.robot_id, wall.gap)
-            for i, (x, y) in enumerate(plan.waypoints):
-                if await self._face(x, y) is motion.Outcome.STALLED:
-                    return Result.STALLED
-                last = i == len(plan.waypoints) - 1
-                out = await motion.straight(
-                    d, sir, sir.pose.distance(x, y), SPEED, None if last else WAYPOINT_CLEAR_M
-                )
-                if out is not motion.Outcome.DONE:
-                    return Result.STALLED if out is motion.Outcome.STALLED else Result.OBSTACLE
+            for x, y in plan.waypoints[:-1]:
+                stopped = await self._drive_to(x, y, WAYPOINT_CLEAR_M)
+                if stopped is not None:
+                    return stopped
+            # Sighted afresh from near its start, the cube is placed to a centimetre or
+            # two; dead reckoning since the first sighting would put it a few off.
+            await self._face(cube.x, cube.y)
+            found = await self._relocate()
+            if found is None:
+                return Result.GAVE_UP
+            cube, wall = found, dataclasses.replace(wall, gap=wall.gap_of(found.x, found.y))
+            if wall.gap < walls.FLUSH_M:
+                return await self._leave(cube, "against a wall")
+            plan = walls.plan_along_wall((sir.pose.x, sir.pose.y), (cube.x, cube.y), wall, (0, 0))
+            stopped = await self._drive_to(*plan.waypoints[-1], None)
+            if stopped is not None:
+                return stopped
             await self._face(cube.x, cube.y)
             found = await self._relocate()
             if found is None:
@@ -266,6 +274,17 @@ class Pusher(Behavior):
                 return cube
             wall = dataclasses.replace(wall, gap=gap)
         return Result.GAVE_UP
+
+    async def _drive_to(self, x: float, y: float, obstacle_m: float | None) -> Result | None:
+        """Face a point and drive to it; None when there, else why not."""
+        if await self._face(x, y) is motion.Outcome.STALLED:
+            return Result.STALLED
+        out = await motion.straight(
+            self.d, self.sir, self.sir.pose.distance(x, y), SPEED, obstacle_m
+        )
+        if out is motion.Outcome.DONE:
+            return None
+        return Result.STALLED if out is motion.Outcome.STALLED else Result.OBSTACLE
 
     async def _leave(self, cube: CubeEstimate, why: str) -> Result:
         """Leave a cube that cannot be pushed anywhere useful, facing away from it."""

@@ -139,8 +139,9 @@ FLUSH_M = LANE_M + 0.015
 """A cube whose centre is nearer a wall than this cannot be pushed off it: the robot,
 kept LANE_M off the wall, would meet it on or beyond its centre line, and a round robot
 moves a cube along the line between their centres (docs/decisions.md)."""
-START_M = 0.14
-"""The robot starts a push leg this far from the cube's centre, facing it."""
+START_M = 0.20
+"""The robot starts a push leg this far from the cube's centre, facing it: room for the
+cube's position and the wall's direction to be a few centimetres and degrees off."""
 MAX_OFF_WALL_DEG = 35.0
 LEG_M = 0.30
 """A push leg drives the cube this far, then the robot looks at the wall again."""
@@ -150,9 +151,9 @@ CLEAR_OF_WALL_M = ROOM_M + 0.05
 SWING_M = 0.15
 """The robot reaches its start from this much farther out, so as not to sweep the wall."""
 DETOUR_M = 0.30
-CLEAR_M = 0.12
-"""A leg passing nearer the cube's centre than this would hit it (robot radius plus half a
-cube diagonal, and a margin): the route goes out by DETOUR_M first."""
+CLEAR_M = 0.13
+"""A leg passing nearer the cube's centre than this might hit it (robot radius plus half a
+cube diagonal, and a margin for errors): the route goes out by DETOUR_M first."""
 
 
 @dataclass(frozen=True)
@@ -187,7 +188,8 @@ def plan_along_wall(
     start = c - START_M * (math.cos(off) * u + math.sin(off) * n)
     swing = start + SWING_M * n
     route = [swing, start]
-    if _clearance(np.asarray(robot), swing, c) < CLEAR_M:
+    legs = zip((np.asarray(robot), *route), route, strict=False)
+    if any(_clearance(a, b, c) < CLEAR_M for a, b in legs):
         route.insert(0, c + DETOUR_M * n)
     far_out = float(to_target @ n) > CLEAR_OF_WALL_M - wall.gap
     return AlongWall(tuple((float(p[0]), float(p[1])) for p in route), LEG_M if far_out else None)

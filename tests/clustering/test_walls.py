@@ -89,7 +89,7 @@ def test_the_angle_off_the_wall_grows_with_the_room_and_is_bounded() -> None:
         return math.degrees(math.atan2(start[1] - (2.0 - gap), start[0] - 1.0))
 
     angles = [off_deg(gap) for gap in (walls.FLUSH_M, 0.11, 0.13, 0.19)]
-    assert angles == sorted(angles) and angles[0] > 5.0
+    assert angles == sorted(angles) and angles[0] > 4.0
     assert angles[-1] == pytest.approx(walls.MAX_OFF_WALL_DEG)
 
 
