@@ -1,6 +1,6 @@
-"""Walls in the camera image, and the stretch of wall behind a cube (thesis 3.2, chapter 8).
+"""Walls in the camera image, and the stretch of wall behind a cube (thesis chapters 3, 8).
 
-The requirements (3.2) ask that robots recognise cubes, robots *and walls*.  The walls
+The requirements (thesis chapter 3) ask that robots recognise cubes, robots *and walls*.  The walls
 are white and the floor grey, both without hue (6.1.2), so a wall pixel is a hue-less
 pixel brighter than the floor ever is.  Where a column's lowest wall pixel stands on bare
 floor, that row is the wall's foot, and the distance tables of 6.2.1 say where it is on

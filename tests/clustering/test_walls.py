@@ -1,4 +1,4 @@
-"""Walls in the image and the push of a cube off a wall (thesis 3.2, chapter 8)."""
+"""Walls in the image and the push of a cube off a wall (thesis chapters 3 and 8)."""
 
 from __future__ import annotations
 
