@@ -59,6 +59,12 @@ POSSESSION_PSD_M = 0.18
 POSSESSION_SIGHT_M = 0.16
 LOST_CHECKS = 3
 REDETECT_DEG = 20.0
+RELOCATE_M = 0.15
+"""A cube sighted again this near where it was seen counts as the one looked for: two
+sightings of a cube agree to a few centimetres.  A neighbour this near would do as well;
+a cube farther off is another errand."""
+LOST_CUBE_M = 0.25
+"""A cube lost while pushing was at the robot's front then; it has slid at most this far."""
 BACK_OFF_M = 0.20
 CIRCLE_CLEAR_M = 0.10
 """Going round a cube, anything this near on a front or front-side PSD ends the circle:
@@ -104,7 +110,7 @@ class Pusher(Behavior):
             )
             self.status.density = scan.density
             return Result.NEW_CLUSTER
-        cube = await self._relocate()
+        cube = await self._relocate((cube.x, cube.y))
         if cube is None:
             return Result.GAVE_UP
         try:
@@ -157,13 +163,19 @@ class Pusher(Behavior):
                 return cube
         return cube
 
-    async def _relocate(self) -> CubeEstimate | None:
-        """A fresh sighting; if the cube is not in view, look 20 degrees to either side."""
+    async def _relocate(
+        self, near: tuple[float, float] | None = None, within: float = RELOCATE_M
+    ) -> CubeEstimate | None:
+        """A fresh sighting; if the cube is not in view, look 20 degrees to either side.
+
+        With `near`, only a cube seen within `within` of that point is the one looked for:
+        another, farther away, is not driven to (recorded runs: a cube lost while pushing
+        was "found" again a metre off, and driven into a wall)."""
         for turn in (0.0, -REDETECT_DEG, 2 * REDETECT_DEG):
             if turn:
                 await motion.turn(self.d, self.sir, turn)
             found = await self.sir.look()
-            if found is not None:
+            if found is not None and (near is None or math.dist(near, (found.x, found.y)) < within):
                 return found
         await motion.turn(self.d, self.sir, -REDETECT_DEG)
         return None
@@ -244,7 +256,7 @@ class Pusher(Behavior):
             # Sighted afresh from near its start, the cube is placed to a centimetre or
             # two; dead reckoning since the first sighting would put it a few off.
             await self._face(cube.x, cube.y)
-            found = await self._relocate()
+            found = await self._relocate((cube.x, cube.y))
             if found is None:
                 return Result.GAVE_UP
             cube, wall = found, dataclasses.replace(wall, gap=wall.gap_of(found.x, found.y))
@@ -255,7 +267,7 @@ class Pusher(Behavior):
             if stopped is not None:
                 return stopped
             await self._face(cube.x, cube.y)
-            found = await self._relocate()
+            found = await self._relocate((cube.x, cube.y))
             if found is None:
                 return Result.GAVE_UP
             if plan.leg is None:
@@ -264,8 +276,9 @@ class Pusher(Behavior):
             reach = sir.pose.distance(found.x, found.y) - CONTACT_M + plan.leg
             if await motion.straight(d, sir, reach, PUSH_SPEED) is motion.Outcome.STALLED:
                 return Result.STALLED
+            ahead = sir.pose.to_global(CONTACT_M, 0.0)
             await motion.straight(d, sir, -BACK_OFF_M, SPEED)
-            sighted = await self._relocate()
+            sighted = await self._relocate(ahead, LOST_CUBE_M)
             if sighted is None:
                 return Result.CUBE_LOST
             cube = sighted
@@ -340,8 +353,9 @@ class Pusher(Behavior):
                 redetects += 1
                 if redetects > 2:
                     return Result.CUBE_LOST
+                ahead = sir.pose.to_global(CONTACT_M, 0.0)
                 await motion.straight(d, sir, -0.10, SPEED)
-                found = await self._relocate()
+                found = await self._relocate(ahead, LOST_CUBE_M)
                 if found is None:
                     return Result.CUBE_LOST
                 await self._face(found.x, found.y)

@@ -12,6 +12,7 @@ from clustering.cluster import ClusterPoint, angle_at_cube_deg
 from clustering.commander import Commander
 from clustering.explorer import crossing_cycle
 from clustering.implicit import transition
+from clustering.pusher import Pusher
 from clustering.sir import SIR, Pose2
 from clustering.vision import default_tables
 from tests.helpers import RunningWorld
@@ -144,3 +145,21 @@ async def test_adopting_a_cluster_point_rebases_the_frame(world_factory, robot_f
     assert math.hypot(pose.x + local[0], pose.y + local[1]) == pytest.approx(0.0, abs=1e-6)
     await cluster.shift(devices, sir, 0.2, 0.0)
     assert sir.pose.x == pytest.approx(pose.x - 0.1, abs=1e-6)  # half-way to the centre of density
+
+
+async def test_a_cube_looked_for_again_is_not_taken_for_another_far_off(  # type: ignore[no-untyped-def]
+    world_factory, robot_factory
+) -> None:
+    """A Pusher that lost its cube looks for it where it was, not for any cube in view
+    (a recorded run drove a metre to another one and into a wall)."""
+    scenario = Scenario(width=2.0, height=2.0, noise=NoiseModel.off(), cubes=(Pose(1.6, 1.0, 0.0),))
+    world: RunningWorld = await world_factory(scenario)
+    devices = await robot_factory(world, 2, pose=(0.6, 1.0, 0.0))
+    sir = SIR(devices, default_tables())
+    await sir.poll()
+    pusher = Pusher(devices, sir, ClusterPoint(), Status(2, "implicit"), np.random.default_rng(1))
+    ahead = sir.pose.to_global(0.3, 0.0)
+    assert await pusher._relocate(ahead) is None  # the only cube is 0.7 m beyond
+    assert abs(sir.pose.theta_deg) < 1.0  # turned back to where it looked first
+    seen = await pusher._relocate(sir.pose.to_global(1.0, 0.0))
+    assert seen is not None and seen.distance == pytest.approx(1.0, abs=0.05)
