@@ -255,8 +255,7 @@ class Pusher(Behavior):
                     return stopped
             # Sighted afresh from near its start, the cube is placed to a centimetre or
             # two; dead reckoning since the first sighting would put it a few off.
-            await self._face(cube.x, cube.y)
-            found = await self._relocate((cube.x, cube.y))
+            found = await self._sight_again(cube)
             if found is None:
                 return Result.GAVE_UP
             cube, wall = found, dataclasses.replace(wall, gap=wall.gap_of(found.x, found.y))
@@ -266,8 +265,7 @@ class Pusher(Behavior):
             stopped = await self._drive_to(*plan.waypoints[-1], None)
             if stopped is not None:
                 return stopped
-            await self._face(cube.x, cube.y)
-            found = await self._relocate((cube.x, cube.y))
+            found = await self._sight_again(cube)
             if found is None:
                 return Result.GAVE_UP
             if plan.leg is None:
@@ -287,6 +285,11 @@ class Pusher(Behavior):
                 return cube
             wall = dataclasses.replace(wall, gap=gap)
         return Result.GAVE_UP
+
+    async def _sight_again(self, cube: CubeEstimate) -> CubeEstimate | None:
+        """Face where the cube was seen and sight it there afresh."""
+        await self._face(cube.x, cube.y)
+        return await self._relocate((cube.x, cube.y))
 
     async def _drive_to(self, x: float, y: float, obstacle_m: float | None) -> Result | None:
         """Face a point and drive to it; None when there, else why not."""
