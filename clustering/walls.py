@@ -1,8 +1,8 @@
 """Walls in the camera image, and the stretch of wall behind a cube (thesis chapters 3, 8).
 
-The requirements (thesis chapter 3) ask that robots recognise cubes, robots *and walls*.  The walls
-are white and the floor grey, both without hue (6.1.2), so a wall pixel is a hue-less
-pixel brighter than the floor ever is.  Where a column's lowest wall pixel stands on bare
+The requirements (thesis chapter 3) ask that robots recognise cubes, robots *and walls*.
+The walls are white and the floor grey, both without hue (6.1.2), so a wall pixel is a
+hue-less pixel brighter than the floor ever is.  Where a column's lowest wall pixel stands on bare
 floor, that row is the wall's foot, and the distance tables of 6.2.1 say where it is on
 the floor.  A Pusher uses this to find cubes with too little room behind them for the
 go-round of 6.2.3, the cubes the thesis' robots had trouble with (chapter 8).
@@ -144,7 +144,8 @@ START_M = 0.20
 cube's position and the wall's direction to be a few centimetres and degrees off."""
 MAX_OFF_WALL_DEG = 35.0
 LEG_M = 0.30
-"""A push leg drives the cube this far, then the robot looks at the wall again."""
+"""A push leg drives the cube this far; then the robot sights the cube again and takes its
+gap from the wall line it saw at first."""
 CLEAR_OF_WALL_M = ROOM_M + 0.05
 """Legs go on until the cube is this far out, with room behind it for steps 4 to 9 of
 6.2.3 (a margin past ROOM_M, so that it is not taken for a wall cube again)."""
