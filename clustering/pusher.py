@@ -15,8 +15,9 @@ Steps, as numbered in the thesis:
 9. push the cube along a curve to the cluster point.
 A cube with too little room behind it for steps 5 to 8, near a wall, is pushed along the
 wall first and off it at a shallow angle: the re-designed approach of thesis chapter 8
-(`clustering.walls`).  While pushing, a cube that is no longer in front (PSD and camera) is lost; the robot
-backs up and looks 20 degrees to either side to find it again, or gives up.
+(`clustering.walls`).  While pushing, a cube that is no longer in front (PSD and camera)
+is lost; the robot backs up and looks 20 degrees to either side to find it again, or
+gives up.
 """
 
 from __future__ import annotations
