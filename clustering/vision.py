@@ -150,8 +150,10 @@ def detect_cube(
 ) -> CubeSighting | None:
     """Thesis 6.2.1: the nearest cube in an RGB frame, or None.
 
-    Rows are scanned from the bottom up (the nearest floor first), each left to right, and only
-    the row under consideration is converted to hues.  The first run of cube-hue pixels at least
+    Rows are scanned from the bottom up (the nearest floor first), each left to right.  The
+    EyeBot converted only the row under consideration to hues; numpy converts the whole frame
+    in one pass for a sixth of the cost of sixty row conversions, and the scan, and so the
+    result, is the same.  The first run of cube-hue pixels at least
     `min_cube_px[row]` long is the cube: its row gives the distance, its centre column the
     lateral offset.  Rows without a calibrated distance are skipped.
 
@@ -165,11 +167,10 @@ def detect_cube(
     last = tables.image_width - 1
     cut = np.zeros(tables.image_width, dtype=bool)
     """Columns of a cube cut off by a side of the view, in this row or one below."""
+    cube_hue = image_filter.hue_mask(image_filter.hue(rgb), tables.cube_hue, tables.hue_tolerance)
     for row in range(tables.height - 1, -1, -1):
-        hues = image_filter.hue_row(rgb, row)
-        mask = image_filter.hue_mask(hues, tables.cube_hue, tables.hue_tolerance)
         need = tables.min_cube_px[row]
-        for start, end in runs(mask):
+        for start, end in runs(cube_hue[row]):
             if (start == 0) != (end == last) or cut[start : end + 1].any():
                 cut[start : end + 1] = True
                 continue

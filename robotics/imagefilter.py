@@ -57,12 +57,6 @@ class ImageFilter:
         )
         return np.where(no_hue, NO_HUE, levels).astype(np.uint8)
 
-    def hue_row(self, rgb: npt.NDArray[np.uint8], row: int) -> npt.NDArray[np.uint8]:
-        """(W,) hues of one image row: the detector converts only the row it scans (6.2.1)."""
-        if not 0 <= row < rgb.shape[0]:
-            raise IndexError(f"row {row} is outside an image of {rgb.shape[0]} rows")
-        return self.hue(rgb[row : row + 1])[0]
-
     def hue_of_rgb(self, r: int, g: int, b: int) -> int:
         """Hue of one colour, e.g. of a paint, on the same scale as `hue`."""
         return int(self.hue(np.array([[[r, g, b]]], dtype=np.uint8))[0, 0])

@@ -114,14 +114,13 @@ def test_hue_agrees_with_opencv_on_saturated_colours() -> None:
     assert gaps.max() < 2.0
 
 
-def test_hue_row_converts_one_row_like_the_whole_image() -> None:
+def test_a_row_converts_alone_as_in_the_whole_frame() -> None:
+    """Why detect_cube may convert the whole frame where the thesis converts the scanned row."""
     image = shot(scene([(0.4, 0.05, 0.3)]))
     hues = FILTER.hue(image)
     assert hues.shape == image.shape[:2] and hues.dtype == np.uint8
     for row in (0, 17, 59):
-        np.testing.assert_array_equal(FILTER.hue_row(image, row), hues[row])
-    with pytest.raises(IndexError):
-        FILTER.hue_row(image, 60)
+        np.testing.assert_array_equal(FILTER.hue(image[row : row + 1])[0], hues[row])
 
 
 def test_hue_mask_is_circular_and_ignores_no_hue() -> None:
