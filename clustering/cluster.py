@@ -7,10 +7,14 @@ reckoning drifts and other robots move the cubes.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
-from clustering import motion
+import numpy as np
+import numpy.typing as npt
+
+from clustering import motion, walls
 from clustering.sir import SIR, Pose2
 from clustering.vision import density
 from robotics.runtime import Devices
@@ -22,6 +26,10 @@ MIN_RADIUS_M = 0.04
 HALF_CUBE_M = 0.025
 ADJUST_GAIN = 0.5
 """Share of the offset to the centre of density by which the origin moves per estimate."""
+OFF_WALL_M = 0.35
+"""Least distance of the cluster point from a wall seen near it.  Cubes pushed to a point
+nearer a wall gather with too little room behind them for the go-round of 6.2.3, and a
+cluster point drifted (dead reckoning) behind a wall has every cube pushed into it."""
 
 
 @dataclass
@@ -67,9 +75,31 @@ class ClusterPoint:
     def measured(self, spread: float) -> None:
         self.radius = max(MIN_RADIUS_M, spread)
 
-    async def shift(self, d: Devices, sir: SIR, gx: float, gy: float) -> None:
-        """Move the origin part of the way towards global point (gx, gy)."""
-        await self.adopt(d, sir, gx * ADJUST_GAIN, gy * ADJUST_GAIN, self.density, self.adopted_at)
+    async def shift(self, d: Devices, sir: SIR, gx: float, gy: float) -> tuple[float, float]:
+        """Move the origin part of the way towards global point (gx, gy); returns where
+        in the old frame the new origin is."""
+        return await self.move(d, sir, gx * ADJUST_GAIN, gy * ADJUST_GAIN)
+
+    async def move(self, d: Devices, sir: SIR, gx: float, gy: float) -> tuple[float, float]:
+        """Move the origin to global point (gx, gy), keeping density and age; returns (gx, gy)."""
+        await self.adopt(d, sir, gx, gy, self.density, self.adopted_at)
+        return gx, gy
+
+    async def keep_off_walls(
+        self, d: Devices, sir: SIR, feet: npt.NDArray[np.float64]
+    ) -> tuple[float, float]:
+        """Move the origin OFF_WALL_M inside a wall seen near it (`feet`, global frame).
+
+        The robot never knows the arena, but it sees walls (thesis chapter 3), and a
+        cluster point on or behind one is wrong: drifted there by dead reckoning, or
+        founded on cubes already pushed against it.  Returns where in the old frame the
+        new origin is ((0, 0) when it stays)."""
+        if not self.known:
+            return 0.0, 0.0
+        inside = walls.moved_inside(feet, (0.0, 0.0), (sir.pose.x, sir.pose.y), OFF_WALL_M)
+        if inside is None:
+            return 0.0, 0.0
+        return await self.move(d, sir, *inside)
 
 
 @dataclass(frozen=True)
@@ -79,23 +109,30 @@ class Scan:
     """Centre of density in the robot's global frame."""
     spread: float = 0.0
     """Extent of the cubes round the centre of density (`DensityEstimate.spread`)."""
+    walls: npt.NDArray[np.float64] = dataclasses.field(default_factory=lambda: np.empty((0, 2)))
+    """Feet of the walls seen in the three images, in the robot's global frame."""
 
 
 async def scan_density(d: Devices, sir: SIR) -> Scan:
     """Three images at -20, 0 and +20 degrees from where the robot stands (6.2.2)."""
     images = []
+    feet = []
     here = 0.0
     for heading in SCAN_HEADINGS_DEG:
         await motion.turn(d, sir, heading - here)
         here = heading
-        images.append((await d.camera.frame()).image)
+        image = (await d.camera.frame()).image
+        images.append(image)
+        pose = sir.pose
+        feet += [pose.to_global(*f) for f in walls.wall_feet(image, sir.tables, d.image_filter)]
     await motion.turn(d, sir, -here)
     state = await d.drive.state()
     est = density(images, sir.tables, d.image_filter, SCAN_HEADINGS_DEG)
+    seen = np.array(feet, dtype=np.float64).reshape(-1, 2)
     if est.centre is None:
-        return Scan(est.density, None)
+        return Scan(est.density, None, walls=seen)
     pose = Pose2(state.x, state.y, state.theta_deg)
-    return Scan(est.density, pose.to_global(*est.centre), est.spread)
+    return Scan(est.density, pose.to_global(*est.centre), est.spread, seen)
 
 
 def angle_at_cube_deg(

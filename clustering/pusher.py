@@ -110,8 +110,10 @@ class Pusher(Behavior):
                 self.d, self.sir, gx, gy, scan.density, self.d.timer.now(), scan.spread
             )
             self.status.density = scan.density
+            await self.cluster.keep_off_walls(self.d, self.sir, scan.walls - (gx, gy))
             return Result.NEW_CLUSTER
-        cube = await self._relocate((cube.x, cube.y))
+        ox, oy = await self.cluster.keep_off_walls(self.d, self.sir, scan.walls)
+        cube = await self._relocate((cube.x - ox, cube.y - oy))
         if cube is None:
             return Result.GAVE_UP
         try:
@@ -388,11 +390,13 @@ class Pusher(Behavior):
         if nearest is not None:
             await self._approach(nearest)
         scan = await scan_density(d, sir)
+        moved = (0.0, 0.0)
         if scan.density > 0:
             self.cluster.density = scan.density
             self.status.density = scan.density
             if scan.centre is not None and math.hypot(*scan.centre) < 0.3:
                 self.cluster.measured(scan.spread)
-                await self.cluster.shift(d, sir, *scan.centre)
+                moved = await self.cluster.shift(d, sir, *scan.centre)
+        await self.cluster.keep_off_walls(d, sir, scan.walls - moved)
         await self._turn_away()
         return Result.DONE

@@ -117,6 +117,38 @@ def wall_behind(
     return WallStretch(side, (nx, ny), (tx, ty), (float(mean[0]), float(mean[1])))
 
 
+NEAR_M = 0.5
+"""A wall is taken to be near a point when a foot seen of it is this close: nearer than the
+far end of the rows the tables calibrate, so the stretch is one the robot saw well."""
+
+
+def moved_inside(
+    feet: npt.NDArray[np.float64],
+    point: tuple[float, float],
+    robot: tuple[float, float],
+    margin: float,
+) -> tuple[float, float] | None:
+    """Where `point` must go to lie `margin` inside the wall seen near it, on the robot's
+    side; None if it already does, or no straight wall is seen near it.
+
+    The robot stands inside the arena, so a point on the far side of a wall line from
+    the robot lies behind that wall."""
+    try:
+        stretch = wall_behind(feet, point, NEAR_M)
+    except Corner:
+        return None
+    if stretch is None:
+        return None
+    n = np.asarray(stretch.normal)
+    inside = stretch.gap
+    if stretch.gap_of(*robot) < 0.0:  # the robot is on the other side: the point is behind
+        n, inside = -n, -inside
+    if inside >= margin:
+        return None
+    x, y = np.asarray(point) + (margin - inside) * n
+    return float(x), float(y)
+
+
 def _line(
     points: npt.NDArray[np.float64],
 ) -> tuple[npt.NDArray[np.float64], tuple[float, float], float]:

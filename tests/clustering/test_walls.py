@@ -141,3 +141,70 @@ async def test_a_pusher_brings_a_cube_off_a_wall_to_its_cluster(
     ((x, y, _),) = world.sim.truth()["cubes"]
     assert 2.0 - y > walls.ROOM_M
     assert math.hypot(x - 0.5, y - 1.1) < 0.25
+
+
+def rotated(v: tuple[float, float], angle: float, to: tuple[float, float]) -> tuple[float, float]:
+    """`to` plus `v` turned by `angle` radians."""
+    x, y = to
+    c, s = math.cos(angle), math.sin(angle)
+    return x + c * v[0] - s * v[1], y + s * v[0] + c * v[1]
+
+
+def test_a_cluster_point_behind_a_wall_is_moved_inside() -> None:
+    """Top wall seen from 0.3 m: a point 0.2 m behind it, and one 0.1 m before it, both end
+    OFF_WALL_M below it, where they were along it."""
+    feet = seen_feet((1.0, 1.8), 0.30, 90)
+    robot = (1.0, 1.5)
+    for point in ((1.0, 2.2), (1.1, 1.9)):
+        moved = walls.moved_inside(feet, point, robot, 0.35)
+        assert moved is not None
+        assert moved[0] == pytest.approx(point[0], abs=0.02)
+        assert moved[1] == pytest.approx(2.0 - 0.35, abs=0.02)
+
+
+def test_a_cluster_point_well_inside_or_far_from_the_wall_seen_stays() -> None:
+    feet = seen_feet((1.0, 1.8), 0.30, 90)
+    assert walls.moved_inside(feet, (1.0, 1.6), (1.0, 1.5), 0.35) is None
+    assert walls.moved_inside(feet, (1.0, 1.0), (1.0, 1.5), 0.35) is None
+    assert walls.moved_inside(np.empty((0, 2)), (1.0, 2.2), (1.0, 1.5), 0.35) is None
+
+
+def test_a_cluster_point_in_a_corner_is_not_moved_along_a_guess() -> None:
+    feet = seen_feet((0.1, 0.1), 0.30, 225)
+    assert walls.moved_inside(feet, (0.05, 0.05), (0.31, 0.31), 0.35) is None
+
+
+async def test_a_robot_moves_its_drifted_cluster_point_out_of_the_wall_it_sees(
+    world_factory: Callable[..., Awaitable[RunningWorld]], robot_factory: RobotFactory
+) -> None:
+    """Lockstep: the robot faces the top wall from 0.45 m with its cluster point 0.3 m
+    behind it (as dead reckoning left one in a recorded run).  A density scan sees the wall,
+    and the cluster point ends OFF_WALL_M inside it, in the arena."""
+    from clustering.cluster import OFF_WALL_M, scan_density
+
+    scenario = Scenario(width=2.0, height=2.0, noise=NoiseModel.off(), cubes=())
+    world = await world_factory(scenario)
+    devices = await robot_factory(world, 1, pose=(1.0, 1.55, math.radians(90)))
+    sir = SIR(devices, default_tables())
+    sir_task = asyncio.create_task(sir.run())
+    try:
+        await sir.poll()
+        cluster = ClusterPoint()
+        here = sir.pose  # the own frame is turned against the arena's by `turn`
+        turn = math.radians(here.theta_deg - 90.0)
+        behind = (0.0, 0.75)  # (1.0, 2.3) in the arena, 0.3 m behind the wall
+        await cluster.adopt(
+            devices, sir, *rotated(behind, turn, (here.x, here.y)), 1.0, founded_at=0.0
+        )
+        scan = await scan_density(devices, sir)
+        await cluster.keep_off_walls(devices, sir, scan.walls)
+        pose = sir.pose
+    finally:
+        sir_task.cancel()
+    truth = world.sim.arena.robot_pose(1)
+    # The cluster point is the own frame's origin, `pose` away from the robot.
+    back = math.radians(pose.theta_deg) - truth.theta
+    cx, cy = rotated((-pose.x, -pose.y), -back, (truth.x, truth.y))
+    assert cx == pytest.approx(1.0, abs=0.03)
+    assert 2.0 - cy == pytest.approx(OFF_WALL_M, abs=0.03)
+    assert cluster.known and cluster.density == 1.0
