@@ -111,6 +111,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--strategies", default="implicit", help="comma-separated (default implicit)")
     p.add_argument("--seeds", type=int, default=10, help="seeds 1..N (default 10)")
     p.add_argument("--first-seed", type=int, default=1)
+    p.add_argument(
+        "--seed-list", default=None, help="comma-separated seeds instead of --first-seed/--seeds"
+    )
     p.add_argument("--robots", type=int, default=6)
     p.add_argument("--cubes", type=int, default=30)
     p.add_argument("--arena", default="2.0x2.0")
@@ -134,11 +137,12 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out or tempfile.mkdtemp(prefix="swarm-experiment-"))
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, list[dict[str, Any]]] = {}
-    jobs = [
-        (strategy, seed)
-        for strategy in args.strategies.split(",")
-        for seed in range(args.first_seed, args.first_seed + args.seeds)
-    ]
+    seeds = (
+        [int(seed) for seed in args.seed_list.split(",")]
+        if args.seed_list
+        else list(range(args.first_seed, args.first_seed + args.seeds))
+    )
+    jobs = [(strategy, seed) for strategy in args.strategies.split(",") for seed in seeds]
     # Lockstep runs repeat exactly whatever the load, so running several at once (one per
     # core) changes the wall time only.
     with ThreadPoolExecutor(max_workers=args.parallel) as pool:
