@@ -4,8 +4,10 @@ A cube against a wall can never be pushed away from it again (a robot cannot get
 it), so every such event costs a run its single cluster.  This reads a recording
 (`swarm-demo --record FILE.mcap`), finds each time a cube enters the wall band of
 `clustering.demo.against_walls`, and names the nearest robot and the behaviour it was
-running then (from its telemetry).  The robots never see any of this: it is an observer's
-analysis of ground truth.
+running then (from its telemetry).  It also lists each spell in which a robot's cluster
+point lay behind a wall (dead reckoning drift: a robot pushing to such a point pushes its
+cubes into that wall).  The robots never see any of this: it is an observer's analysis of
+ground truth.
 
     python benchmarks/wall_cubes.py run.mcap
 """
@@ -61,6 +63,40 @@ def _blame(
     }
 
 
+MERGE_S = 10.0
+"""Spells this close together are one: a point on the wall line flickers across it."""
+
+
+def behind_walls(rec: Recording) -> list[tuple[int, float, float, float]]:
+    """(robot, from, to, deepest metres) of each spell with its cluster point behind a wall."""
+    spells: list[tuple[int, float, float, float]] = []
+    open_: dict[int, tuple[float, float, float]] = {}
+    for t, truth in rec.truths:
+        seen = set()
+        for robot in truth["robots"]:
+            status = latest(rec.statuses.get(robot["id"], []), t) or {}
+            point = status.get("cluster_point")
+            if robot["status"] != "alive" or not point:
+                continue
+            x, y = own_to_arena(robot["pose"], robot["odometry"], point)
+            depth = -wall_gap(truth, x, y)
+            if depth > 0:
+                seen.add(robot["id"])
+                start, _, deepest = open_.get(robot["id"], (t, t, 0.0))
+                open_[robot["id"]] = (start, t, max(deepest, depth))
+        for rid in [r for r in open_ if r not in seen]:
+            spells.append((rid, *open_.pop(rid)))
+    spells += [(rid, *spell) for rid, spell in open_.items()]
+    merged: list[tuple[int, float, float, float]] = []
+    for spell in sorted(spells):
+        last = merged[-1] if merged else None
+        if last and last[0] == spell[0] and spell[1] - last[2] < MERGE_S:
+            merged[-1] = (last[0], last[1], spell[2], max(last[3], spell[3]))
+        else:
+            merged.append(spell)
+    return sorted(merged, key=lambda s: s[1])
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("recording", help="an MCAP file written by swarm-demo --record")
@@ -81,6 +117,10 @@ def main() -> None:
     )
     for behavior, n in stays.most_common():
         print(f"  {behavior:<14} {n}")
+    spells = behind_walls(rec)
+    print(f"\n{len(spells)} spells of a cluster point behind a wall:")
+    for rid, start, end, deepest in spells:
+        print(f"  robot {rid}: {start:.0f} to {end:.0f} s, up to {deepest:.2f} m behind")
 
 
 if __name__ == "__main__":
