@@ -118,8 +118,9 @@ def wall_behind(
 
 
 NEAR_M = 0.5
-"""A wall is taken to be near a point when a foot seen of it is this close: nearer than the
-far end of the rows the tables calibrate, so the stretch is one the robot saw well."""
+"""A wall is taken to be near a point when a foot seen of it is this close: far enough to
+catch a point drifted well behind the wall (0.53 m in a recorded run came in steps), near
+enough that the line fitted there is the wall the point lies at, not the next one."""
 
 
 def moved_inside(
