@@ -12,12 +12,13 @@ import pytest
 
 from clustering import walls
 from clustering.behavior import Status
-from clustering.cluster import ClusterPoint
+from clustering.cluster import OFF_WALL_M, ClusterPoint, scan_density
 from clustering.pusher import Pusher
 from clustering.sir import SIR
 from clustering.vision import default_tables
 from clustering.walls import Corner, WallStretch, plan_along_wall, wall_behind, wall_feet
 from robotics.imagefilter import ImageFilter
+from robotics.runtime import Devices
 from tests.helpers import RunningWorld
 from tests.robotics.conftest import RobotFactory
 from world.camera import render
@@ -112,6 +113,30 @@ def test_the_route_goes_out_round_a_cube_it_would_otherwise_hit() -> None:
         assert walls._clearance(np.array(a), np.array(b), np.array(cube)) >= walls.CLEAR_M
 
 
+def rotated(v: tuple[float, float], angle: float, to: tuple[float, float]) -> tuple[float, float]:
+    """`to` plus `v` turned by `angle` radians."""
+    x, y = to
+    c, s = math.cos(angle), math.sin(angle)
+    return x + c * v[0] - s * v[1], y + s * v[0] + c * v[1]
+
+
+async def lockstep_sir(
+    world_factory: Callable[..., Awaitable[RunningWorld]],
+    robot_factory: RobotFactory,
+    cubes: tuple[Pose, ...],
+    pose: tuple[float, float, float],
+) -> tuple[RunningWorld, Devices, SIR, asyncio.Task[None]]:
+    """A noiseless 2x2 m lockstep world and robot 1 at `pose` (x, y, degrees), with its SIR
+    running and polled once; the caller cancels the task."""
+    scenario = Scenario(width=2.0, height=2.0, noise=NoiseModel.off(), cubes=cubes)
+    world = await world_factory(scenario)
+    devices = await robot_factory(world, 1, pose=(pose[0], pose[1], math.radians(pose[2])))
+    sir = SIR(devices, default_tables())
+    sir_task = asyncio.create_task(sir.run())
+    await sir.poll()
+    return world, devices, sir, sir_task
+
+
 async def test_a_pusher_brings_a_cube_off_a_wall_to_its_cluster(
     world_factory: Callable[..., Awaitable[RunningWorld]], robot_factory: RobotFactory
 ) -> None:
@@ -119,19 +144,14 @@ async def test_a_pusher_brings_a_cube_off_a_wall_to_its_cluster(
     front of it, the cluster point 0.8 m away from the wall and to the side.  The go-round
     of 6.2.3 has no room there; pushed along the wall and off it, the cube arrives."""
     cube = (1.0, 1.91)
-    scenario = Scenario(width=2.0, height=2.0, noise=NoiseModel.off(), cubes=(Pose(*cube, 0.0),))
-    world = await world_factory(scenario)
-    devices = await robot_factory(world, 1, pose=(1.1, 1.47, math.radians(100)))
-    sir = SIR(devices, default_tables())
-    sir_task = asyncio.create_task(sir.run())
+    world, devices, sir, sir_task = await lockstep_sir(
+        world_factory, robot_factory, (Pose(*cube, 0.0),), (1.1, 1.47, 100.0)
+    )
     try:
-        await sir.poll()
         cluster = ClusterPoint()
         here = sir.pose  # the cluster point (0.5, 1.1) in the arena, in the own frame
         th = math.radians(here.theta_deg) - math.radians(100)
-        dx, dy = 0.5 - 1.1, 1.1 - 1.47
-        gx = here.x + math.cos(th) * dx - math.sin(th) * dy
-        gy = here.y + math.sin(th) * dx + math.cos(th) * dy
+        gx, gy = rotated((0.5 - 1.1, 1.1 - 1.47), th, (here.x, here.y))
         await cluster.adopt(devices, sir, gx, gy, 10.0, founded_at=devices.timer.now())
         assert await sir.look() is not None
         pusher = Pusher(devices, sir, cluster, Status(1, "implicit"), np.random.default_rng(1))
@@ -141,13 +161,6 @@ async def test_a_pusher_brings_a_cube_off_a_wall_to_its_cluster(
     ((x, y, _),) = world.sim.truth()["cubes"]
     assert 2.0 - y > walls.ROOM_M
     assert math.hypot(x - 0.5, y - 1.1) < 0.25
-
-
-def rotated(v: tuple[float, float], angle: float, to: tuple[float, float]) -> tuple[float, float]:
-    """`to` plus `v` turned by `angle` radians."""
-    x, y = to
-    c, s = math.cos(angle), math.sin(angle)
-    return x + c * v[0] - s * v[1], y + s * v[0] + c * v[1]
 
 
 def test_a_cluster_point_behind_a_wall_is_moved_inside() -> None:
@@ -180,15 +193,10 @@ async def test_a_robot_moves_its_drifted_cluster_point_out_of_the_wall_it_sees(
     """Lockstep: the robot faces the top wall from 0.45 m with its cluster point 0.3 m
     behind it (as dead reckoning left one in a recorded run).  A density scan sees the wall,
     and the cluster point ends OFF_WALL_M inside it, in the arena."""
-    from clustering.cluster import OFF_WALL_M, scan_density
-
-    scenario = Scenario(width=2.0, height=2.0, noise=NoiseModel.off(), cubes=())
-    world = await world_factory(scenario)
-    devices = await robot_factory(world, 1, pose=(1.0, 1.55, math.radians(90)))
-    sir = SIR(devices, default_tables())
-    sir_task = asyncio.create_task(sir.run())
+    world, devices, sir, sir_task = await lockstep_sir(
+        world_factory, robot_factory, (), (1.0, 1.55, 90.0)
+    )
     try:
-        await sir.poll()
         cluster = ClusterPoint()
         here = sir.pose  # the own frame is turned against the arena's by `turn`
         turn = math.radians(here.theta_deg - 90.0)
