@@ -10,6 +10,9 @@ were left against the walls.  Strategy `broadcast` runs with `--common-start` (t
     python benchmarks/clustering_experiment.py --seeds 2 --timeout-sim 600   # a quick look
     python benchmarks/clustering_experiment.py --strategies implicit,broadcast,local,age \
         --seeds 10 --radio-loss 0.3 --radio-range 0.5      # communication, radio realism
+
+Lockstep runs repeat exactly, so a long measurement can be spread over several sittings:
+`--out DIR --resume` keeps the reports already in DIR and runs only the missing ones.
 """
 
 from __future__ import annotations
@@ -60,6 +63,9 @@ def run_one(strategy: str, seed: int, args: argparse.Namespace, out: Path) -> di
         str(out / f"{strategy}-{seed}.png"),
         *(["--record", str(out / f"{strategy}-{seed}.mcap")] if args.record else []),
     ]
+    if args.resume and report.exists():
+        reused: dict[str, Any] = json.loads(report.read_text())
+        return reused
     started = time.monotonic()
     subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
     if not report.exists():
@@ -133,7 +139,14 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="record each run to an MCAP beside its report (for benchmarks/wall_cubes.py)",
     )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the reports already in --out and run only the missing ones",
+    )
     args = p.parse_args(argv)
+    if args.resume and not args.out:
+        p.error("--resume needs --out, the folder of an earlier run")
     out = Path(args.out or tempfile.mkdtemp(prefix="swarm-experiment-"))
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, list[dict[str, Any]]] = {}
@@ -142,7 +155,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.seed_list
         else list(range(args.first_seed, args.first_seed + args.seeds))
     )
-    jobs = [(strategy, seed) for strategy in args.strategies.split(",") for seed in seeds]
+    # Seed by seed, so that a run stopped part-way has measured every strategy alike.
+    jobs = [(strategy, seed) for seed in seeds for strategy in args.strategies.split(",")]
     # Lockstep runs repeat exactly whatever the load, so running several at once (one per
     # core) changes the wall time only.
     with ThreadPoolExecutor(max_workers=args.parallel) as pool:
