@@ -253,7 +253,7 @@ class Pusher(Behavior):
             plan = walls.plan_along_wall((sir.pose.x, sir.pose.y), (cube.x, cube.y), wall, (0, 0))
             log.debug("robot %d: cube %.3f m off a wall, pushing it off", d.robot_id, wall.gap)
             for x, y in plan.waypoints[:-1]:
-                stopped = await self._drive_to(x, y, WAYPOINT_CLEAR_M)
+                stopped = await self._drive_to(x, y, WAYPOINT_CLEAR_M, cube)
                 if stopped is not None:
                     return stopped
             # Sighted afresh from near its start, the cube is placed to a centimetre or
@@ -265,7 +265,7 @@ class Pusher(Behavior):
             if wall.gap < walls.FLUSH_M:
                 return await self._leave(cube, "against a wall")
             plan = walls.plan_along_wall((sir.pose.x, sir.pose.y), (cube.x, cube.y), wall, (0, 0))
-            stopped = await self._drive_to(*plan.waypoints[-1], None)
+            stopped = await self._drive_to(*plan.waypoints[-1], None, found)
             if stopped is not None:
                 return stopped
             found = await self._sight_again(cube)
@@ -294,10 +294,32 @@ class Pusher(Behavior):
         await self._face(cube.x, cube.y)
         return await self._relocate((cube.x, cube.y))
 
-    async def _drive_to(self, x: float, y: float, obstacle_m: float | None) -> Result | None:
-        """Face a point and drive to it; None when there, else why not."""
+    async def _drive_to(
+        self, x: float, y: float, obstacle_m: float | None, cube: CubeEstimate
+    ) -> Result | None:
+        """Face a point and drive to it, on a way round `cube`; None when there, else why not.
+
+        The PSDs do not see cubes, and the route is planned round one cube only.  So the
+        robot looks along the way first: another cube in it is left alone, and so is the
+        errand (GAVE_UP), with that cube in view for the Explorer to take on next.  In a
+        recorded run a drive to a waypoint swept a neighbour into the wall (seed 6, 37 s)."""
         if await self._face(x, y) is motion.Outcome.STALLED:
             return Result.STALLED
+        seen = await self.sir.look()
+        if (
+            seen is not None
+            and math.dist((seen.x, seen.y), (cube.x, cube.y)) >= RELOCATE_M
+            and walls.in_the_way((self.sir.pose.x, self.sir.pose.y), (x, y), (seen.x, seen.y))
+        ):
+            log.debug(
+                "robot %d: a cube at (%.2f, %.2f) is in the way round the one at (%.2f, %.2f)",
+                self.d.robot_id,
+                seen.x,
+                seen.y,
+                cube.x,
+                cube.y,
+            )
+            return Result.GAVE_UP
         out = await motion.straight(
             self.d, self.sir, self.sir.pose.distance(x, y), SPEED, obstacle_m
         )

@@ -223,17 +223,17 @@ def plan_along_wall(
     swing = start + SWING_M * n
     route = [swing, start]
     legs = zip((np.asarray(robot), *route), route, strict=False)
-    if any(_clearance(a, b, c) < CLEAR_M for a, b in legs):
+    if any(in_the_way(a, b, c) for a, b in legs):
         route.insert(0, c + DETOUR_M * n)
     far_out = float(to_target @ n) > CLEAR_OF_WALL_M - wall.gap
     return AlongWall(tuple((float(p[0]), float(p[1])) for p in route), LEG_M if far_out else None)
 
 
-def _clearance(
-    a: npt.NDArray[np.float64], b: npt.NDArray[np.float64], point: npt.NDArray[np.float64]
-) -> float:
-    """Distance from `point` to the segment a-b."""
+def in_the_way(a: npt.ArrayLike, b: npt.ArrayLike, cube: npt.ArrayLike) -> bool:
+    """Whether a robot driving straight from `a` to `b` might hit a cube centred at `cube`:
+    the cube lies nearer than CLEAR_M to that segment."""
+    a, b, point = (np.asarray(v, dtype=np.float64) for v in (a, b, cube))
     ab = b - a
     length2 = float(ab @ ab)
     k = 0.0 if length2 == 0.0 else min(1.0, max(0.0, float((point - a) @ ab) / length2))
-    return float(np.hypot(*(a + k * ab - point)))
+    return float(np.hypot(*(a + k * ab - point))) < CLEAR_M

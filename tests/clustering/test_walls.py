@@ -11,7 +11,7 @@ import numpy.typing as npt
 import pytest
 
 from clustering import walls
-from clustering.behavior import Status
+from clustering.behavior import Result, Status
 from clustering.cluster import OFF_WALL_M, ClusterPoint, scan_density
 from clustering.pusher import Pusher
 from clustering.sir import SIR
@@ -21,6 +21,7 @@ from robotics.imagefilter import ImageFilter
 from robotics.runtime import Devices
 from tests.helpers import RunningWorld
 from tests.robotics.conftest import RobotFactory
+from viewer.frames import own_to_arena
 from world.camera import render
 from world.model import NoiseModel, Pose, RobotModel, Scenario
 from world.sim import Simulation
@@ -110,7 +111,16 @@ def test_the_route_goes_out_round_a_cube_it_would_otherwise_hit() -> None:
     assert len(plan.waypoints) == 3
     legs = zip((robot, *plan.waypoints), plan.waypoints, strict=False)
     for a, b in legs:
-        assert walls._clearance(np.array(a), np.array(b), np.array(cube)) >= walls.CLEAR_M
+        assert not walls.in_the_way(a, b, cube)
+
+
+def test_a_cube_is_in_the_way_of_a_drive_that_passes_or_ends_near_it() -> None:
+    a, b = (0.0, 0.0), (1.0, 0.0)
+    assert walls.in_the_way(a, b, (0.5, walls.CLEAR_M - 0.01))
+    assert walls.in_the_way(a, b, (1.0 + walls.CLEAR_M - 0.01, 0.0))
+    assert not walls.in_the_way(a, b, (0.5, -walls.CLEAR_M - 0.01))
+    assert not walls.in_the_way(a, b, (1.0 + walls.CLEAR_M + 0.01, 0.0))
+    assert not walls.in_the_way(a, b, (-walls.CLEAR_M - 0.01, 0.0))
 
 
 def rotated(v: tuple[float, float], angle: float, to: tuple[float, float]) -> tuple[float, float]:
@@ -161,6 +171,39 @@ async def test_a_pusher_brings_a_cube_off_a_wall_to_its_cluster(
     ((x, y, _),) = world.sim.truth()["cubes"]
     assert 2.0 - y > walls.ROOM_M
     assert math.hypot(x - 0.5, y - 1.1) < 0.25
+
+
+async def test_a_pusher_leaves_a_cube_in_the_way_to_the_start_where_it_is(
+    world_factory: Callable[..., Awaitable[RunningWorld]], robot_factory: RobotFactory
+) -> None:
+    """Seed 6 at 37 s, rebuilt: a cube 17 cm below the top wall, the cluster point down to
+    the left, so the push off the wall starts on the cube's right, near the corner.  A
+    second cube stands 16 cm off the right wall, by the way there.  The robot gives that
+    errand up with the second cube in view, and neither cube is pushed."""
+    target, blocker = (1.777, 1.828), (1.839, 1.569)
+    world, devices, sir, sir_task = await lockstep_sir(
+        world_factory, robot_factory, (Pose(*target, 0.0), Pose(*blocker, 0.0)), (1.5, 1.49, 50.0)
+    )
+    try:
+        cluster = ClusterPoint()
+        here = sir.pose  # the cluster point (1.33, 0.88) in the arena, in the own frame
+        th = math.radians(here.theta_deg) - math.radians(50)
+        gx, gy = rotated((1.33 - 1.5, 0.88 - 1.49), th, (here.x, here.y))
+        await cluster.adopt(devices, sir, gx, gy, 10.0, founded_at=devices.timer.now())
+        assert await sir.look() is not None
+        pusher = Pusher(devices, sir, cluster, Status(1, "implicit"), np.random.default_rng(1))
+        result = await pusher.run()
+        seen = sir.cube
+    finally:
+        sir_task.cancel()
+    (tx, ty, _), (bx, by, _) = world.sim.truth()["cubes"]
+    assert math.dist((bx, by), blocker) < 0.01
+    assert math.dist((tx, ty), target) < 0.01
+    assert result is Result.GAVE_UP
+    assert seen is not None
+    (robot,) = world.sim.truth()["robots"]
+    seen_in_arena = own_to_arena(robot["pose"], world.sim.odometry(1), (seen.x, seen.y))
+    assert math.dist(seen_in_arena, blocker) < 0.05
 
 
 def test_a_cluster_point_behind_a_wall_is_moved_inside() -> None:
