@@ -27,8 +27,9 @@ import logging
 import math
 
 import numpy as np
+import numpy.typing as npt
 
-from clustering import motion, walls
+from clustering import bodies, motion, walls
 from clustering.behavior import Behavior, Result, Status
 from clustering.cluster import ClusterPoint, angle_at_cube_deg, scan_density
 from clustering.sir import SIR, CubeEstimate, Pose2
@@ -75,6 +76,12 @@ WAYPOINT_CLEAR_M = 0.08
 """Driving to a waypoint round a cube near a wall, an obstacle this near ends the move."""
 OFF_WALL_LEGS = 4
 """Legs of the push off a wall: a cube just off it needs three (`walls.plan_along_wall`)."""
+ROBOT_AT_CUBE_M = 0.35
+"""Another robot whose centre is this near the cube is at it: a Pusher stands 0.30 m off
+for its density estimate (step 2), and nearer while it goes round or pushes."""
+CROWDED_WALL_M = 0.35
+"""A cube this near a wall, with another robot at it, is left to that robot: a push off
+the wall (`walls.ROOM_M`) or a go-round at one robot length could both reach the wall."""
 PUSH_TIMEOUT_S = 90.0
 """Longest push (step 9); pushing across the whole arena takes about 25 s, so a push that
 goes on longer is stuck somehow, and the robot had better explore again."""
@@ -117,9 +124,11 @@ class Pusher(Behavior):
         if cube is None:
             return Result.GAVE_UP
         try:
-            wall = await self._wall_behind(cube)
+            wall, crowded = await self._wall_behind(cube)
         except walls.Corner:
             return await self._leave(cube, "in a corner")
+        if crowded:
+            return await self._leave(cube, "near a wall, with another robot at it")
         if wall is not None:
             off = await self._off_the_wall(cube, wall)
             if isinstance(off, Result):
@@ -226,14 +235,28 @@ class Pusher(Behavior):
                 return motion.Outcome.DONE
         return motion.Outcome.OBSTACLE
 
-    async def _wall_behind(self, cube: CubeEstimate) -> walls.WallStretch | None:
-        """The stretch of wall within `walls.ROOM_M` of the cube, from a fresh frame."""
+    async def _wall_behind(self, cube: CubeEstimate) -> tuple[walls.WallStretch | None, bool]:
+        """From a fresh frame: the stretch of wall within `walls.ROOM_M` of the cube, and
+        whether another robot is at the cube while a wall is near it (`CROWDED_WALL_M`).
+
+        Raises walls.Corner for a cube in a corner.  Two robots at one cube near a wall
+        do not see each other, and between them pushed such cubes into the wall in
+        recorded runs (`clustering.bodies`); this robot leaves the cube to the other."""
         frame = await self.d.camera.frame()
         state = await self.d.drive.state()
         pose = Pose2(state.x, state.y, state.theta_deg)
-        feet = walls.wall_feet(frame.image, self.sir.tables, self.d.image_filter)
-        seen = np.array([pose.to_global(f, left) for f, left in feet]).reshape(-1, 2)
-        return walls.wall_behind(seen, (cube.x, cube.y), walls.ROOM_M)
+        tables, image_filter = self.sir.tables, self.d.image_filter
+        at = (cube.x, cube.y)
+        seen = _to_global(pose, walls.wall_feet(frame.image, tables, image_filter))
+        wall = walls.wall_behind(seen, at, walls.ROOM_M)
+        others = _to_global(pose, bodies.robots_seen(frame.image, tables, image_filter))
+        if not len(others) or float(np.hypot(*(others - at).T).min()) >= ROBOT_AT_CUBE_M:
+            return wall, False
+        try:
+            near = wall is not None or walls.wall_behind(seen, at, CROWDED_WALL_M) is not None
+        except walls.Corner:
+            near = True
+        return wall, near
 
     async def _off_the_wall(
         self, cube: CubeEstimate, wall: walls.WallStretch
@@ -422,3 +445,8 @@ class Pusher(Behavior):
         await self.cluster.keep_off_walls(d, sir, scan.walls - moved)
         await self._turn_away()
         return Result.DONE
+
+
+def _to_global(pose: Pose2, points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """(N, 2) points seen from `pose`, (forward, left), in the robot's own frame."""
+    return np.array([pose.to_global(f, left) for f, left in points]).reshape(-1, 2)

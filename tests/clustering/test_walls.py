@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import math
 from collections.abc import Awaitable, Callable
 
@@ -14,16 +13,15 @@ from clustering import walls
 from clustering.behavior import Result, Status
 from clustering.cluster import OFF_WALL_M, ClusterPoint, scan_density
 from clustering.pusher import Pusher
-from clustering.sir import SIR
 from clustering.vision import default_tables
 from clustering.walls import Corner, WallStretch, plan_along_wall, wall_behind, wall_feet
 from robotics.imagefilter import ImageFilter
-from robotics.runtime import Devices
+from tests.clustering.lockstep import cluster_at, lockstep_sir, rotated
 from tests.helpers import RunningWorld
 from tests.robotics.conftest import RobotFactory
 from viewer.frames import own_to_arena
 from world.camera import render
-from world.model import NoiseModel, Pose, RobotModel, Scenario
+from world.model import Pose, RobotModel, Scenario
 from world.sim import Simulation
 
 CAM = RobotModel().camera
@@ -123,30 +121,6 @@ def test_a_cube_is_in_the_way_of_a_drive_that_passes_or_ends_near_it() -> None:
     assert not walls.in_the_way(a, b, (-walls.CLEAR_M - 0.01, 0.0))
 
 
-def rotated(v: tuple[float, float], angle: float, to: tuple[float, float]) -> tuple[float, float]:
-    """`to` plus `v` turned by `angle` radians."""
-    x, y = to
-    c, s = math.cos(angle), math.sin(angle)
-    return x + c * v[0] - s * v[1], y + s * v[0] + c * v[1]
-
-
-async def lockstep_sir(
-    world_factory: Callable[..., Awaitable[RunningWorld]],
-    robot_factory: RobotFactory,
-    cubes: tuple[Pose, ...],
-    pose: tuple[float, float, float],
-) -> tuple[RunningWorld, Devices, SIR, asyncio.Task[None]]:
-    """A noiseless 2x2 m lockstep world and robot 1 at `pose` (x, y, degrees), with its SIR
-    running and polled once; the caller cancels the task."""
-    scenario = Scenario(width=2.0, height=2.0, noise=NoiseModel.off(), cubes=cubes)
-    world = await world_factory(scenario)
-    devices = await robot_factory(world, 1, pose=(pose[0], pose[1], math.radians(pose[2])))
-    sir = SIR(devices, default_tables())
-    sir_task = asyncio.create_task(sir.run())
-    await sir.poll()
-    return world, devices, sir, sir_task
-
-
 async def test_a_pusher_brings_a_cube_off_a_wall_to_its_cluster(
     world_factory: Callable[..., Awaitable[RunningWorld]], robot_factory: RobotFactory
 ) -> None:
@@ -158,11 +132,7 @@ async def test_a_pusher_brings_a_cube_off_a_wall_to_its_cluster(
         world_factory, robot_factory, (Pose(*cube, 0.0),), (1.1, 1.47, 100.0)
     )
     try:
-        cluster = ClusterPoint()
-        here = sir.pose  # the cluster point (0.5, 1.1) in the arena, in the own frame
-        th = math.radians(here.theta_deg) - math.radians(100)
-        gx, gy = rotated((0.5 - 1.1, 1.1 - 1.47), th, (here.x, here.y))
-        await cluster.adopt(devices, sir, gx, gy, 10.0, founded_at=devices.timer.now())
+        cluster = await cluster_at(devices, sir, (1.1, 1.47, 100.0), (0.5, 1.1))
         assert await sir.look() is not None
         pusher = Pusher(devices, sir, cluster, Status(1, "implicit"), np.random.default_rng(1))
         await pusher.run()
@@ -185,11 +155,7 @@ async def test_a_pusher_leaves_a_cube_in_the_way_to_the_start_where_it_is(
         world_factory, robot_factory, (Pose(*target, 0.0), Pose(*blocker, 0.0)), (1.5, 1.49, 50.0)
     )
     try:
-        cluster = ClusterPoint()
-        here = sir.pose  # the cluster point (1.33, 0.88) in the arena, in the own frame
-        th = math.radians(here.theta_deg) - math.radians(50)
-        gx, gy = rotated((1.33 - 1.5, 0.88 - 1.49), th, (here.x, here.y))
-        await cluster.adopt(devices, sir, gx, gy, 10.0, founded_at=devices.timer.now())
+        cluster = await cluster_at(devices, sir, (1.5, 1.49, 50.0), (1.33, 0.88))
         assert await sir.look() is not None
         pusher = Pusher(devices, sir, cluster, Status(1, "implicit"), np.random.default_rng(1))
         result = await pusher.run()

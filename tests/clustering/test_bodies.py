@@ -1,0 +1,97 @@
+"""Other robots in the camera image (thesis chapter 3), and a Pusher leaving a cube near a
+wall to the robot already at it."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Awaitable, Callable
+
+import numpy as np
+import pytest
+
+from clustering.behavior import Result, Status
+from clustering.bodies import robots_seen
+from clustering.pusher import Pusher
+from clustering.vision import default_tables
+from robotics.imagefilter import ImageFilter
+from tests.clustering.lockstep import cluster_at, lockstep_sir
+from tests.helpers import RunningWorld
+from tests.robotics.conftest import RobotFactory
+from world.model import Pose, Scenario
+from world.sim import Simulation
+
+TABLES = default_tables()
+FILTER = ImageFilter()
+
+
+def seen_by_robot_1(sim: Simulation, seed: int = 3) -> np.ndarray:
+    """Robot 1's camera frame, with the scenario's camera noise, through `robots_seen`."""
+    sim.record(1).rng = np.random.default_rng(seed)
+    return robots_seen(sim.camera_frame(1), TABLES, FILTER)
+
+
+@pytest.mark.parametrize("ahead", [0.22, 0.3, 0.45, 0.7, 1.0])
+@pytest.mark.parametrize("aside", [-0.1, 0.0, 0.12])
+def test_a_robot_in_view_is_placed_where_it_stands(ahead: float, aside: float) -> None:
+    sim = Simulation(Scenario(cubes=(Pose(0.3, 1.7, 0.0),)))
+    sim.spawn(1, Pose(0.4, 1.0, 0.0))
+    sim.spawn(2, Pose(0.4 + ahead, 1.0 + aside, 1.0))
+    ((forward, left),) = seen_by_robot_1(sim)
+    assert math.hypot(forward - ahead, left - aside) < 0.03
+
+
+def test_two_robots_apart_in_view_are_two() -> None:
+    sim = Simulation(Scenario())
+    sim.spawn(1, Pose(0.4, 1.0, 0.0))
+    sim.spawn(2, Pose(0.9, 1.2, 0.0))
+    sim.spawn(3, Pose(1.0, 0.8, 0.0))
+    seen = sorted(map(tuple, seen_by_robot_1(sim).round(2)))
+    assert len(seen) == 2
+    assert math.dist(seen[0], (0.5, 0.2)) < 0.04
+    assert math.dist(seen[1], (0.6, -0.2)) < 0.04
+
+
+def test_a_robot_touching_is_seen_no_nearer_than_the_bottom_row() -> None:
+    sim = Simulation(Scenario())
+    sim.spawn(1, Pose(0.4, 1.0, 0.0))
+    sim.spawn(2, Pose(0.53, 1.0, 0.0))
+    ((forward, left),) = seen_by_robot_1(sim)
+    assert 0.13 <= forward < 0.2
+    assert abs(left) < 0.01
+
+
+@pytest.mark.parametrize(("heading", "seed"), [(0.0, 1), (0.3, 2), (-0.3, 3), (math.pi, 4)])
+def test_cubes_and_walls_are_not_taken_for_robots(heading: float, seed: int) -> None:
+    cubes = tuple(Pose(0.9 + 0.1 * i, 1.0 + 0.08 * (i % 3 - 1), 0.3 * i) for i in range(6))
+    sim = Simulation(Scenario(cubes=cubes))
+    sim.spawn(1, Pose(0.4, 1.0, heading))
+    assert len(seen_by_robot_1(sim, seed)) == 0
+
+
+@pytest.mark.parametrize("other", [(1.13, 1.88), None])
+async def test_a_pusher_leaves_a_cube_by_a_wall_to_the_robot_at_it(
+    world_factory: Callable[..., Awaitable[RunningWorld]],
+    robot_factory: RobotFactory,
+    other: tuple[float, float] | None,
+) -> None:
+    """A cube 16 cm below the top wall, with room for no go-round: with another robot
+    standing by it, the Pusher leaves it alone; with none, it pushes it off the wall."""
+    cube = (1.0, 1.84)
+    world, devices, sir, sir_task = await lockstep_sir(
+        world_factory, robot_factory, (Pose(*cube, 0.0),), (1.0, 1.4, 90.0)
+    )
+    try:
+        if other is not None:
+            await robot_factory(world, 2, pose=(*other, 0.0))
+        cluster = await cluster_at(devices, sir, (1.0, 1.4, 90.0), (0.4, 1.0))
+        assert await sir.look() is not None
+        pusher = Pusher(devices, sir, cluster, Status(1, "implicit"), np.random.default_rng(1))
+        result = await pusher.run()
+    finally:
+        sir_task.cancel()
+    ((x, y, _),) = world.sim.truth()["cubes"]
+    if other is not None:
+        assert result is Result.GAVE_UP
+        assert math.dist((x, y), cube) < 0.01
+    else:
+        assert math.dist((x, y), cube) > 0.2
