@@ -79,9 +79,11 @@ OFF_WALL_LEGS = 4
 ROBOT_AT_CUBE_M = 0.35
 """Another robot whose centre is this near the cube is at it: a Pusher stands 0.30 m off
 for its density estimate (step 2), and nearer while it goes round or pushes."""
-CROWDED_WALL_M = 0.35
+CROWDED_WALL_M = 0.25
 """A cube this near a wall, with another robot at it, is left to that robot: a push off
-the wall (`walls.ROOM_M`) or a go-round at one robot length could both reach the wall."""
+the wall (`walls.ROOM_M`) or a go-round at one robot length could both reach the wall.
+Two Pushers lost cubes 17 to 21 cm off a wall (seed 2); at 0.35 m the rule also left
+cubes a robot merely drove past, in the small arena, where most cubes are that near."""
 PUSH_TIMEOUT_S = 90.0
 """Longest push (step 9); pushing across the whole arena takes about 25 s, so a push that
 goes on longer is stuck somehow, and the robot had better explore again."""
