@@ -244,14 +244,12 @@ class Pusher(Behavior):
         Raises walls.Corner for a cube in a corner.  Two robots at one cube near a wall
         do not see each other, and between them pushed such cubes into the wall in
         recorded runs (`clustering.bodies`); this robot leaves the cube to the other."""
-        frame = await self.d.camera.frame()
-        state = await self.d.drive.state()
-        pose = Pose2(state.x, state.y, state.theta_deg)
+        pose, image = await self._frame()
         tables, image_filter = self.sir.tables, self.d.image_filter
         at = (cube.x, cube.y)
-        seen = _to_global(pose, walls.wall_feet(frame.image, tables, image_filter))
+        seen = _to_global(pose, walls.wall_feet(image, tables, image_filter))
         wall = walls.wall_behind(seen, at, walls.ROOM_M)
-        others = _to_global(pose, bodies.robots_seen(frame.image, tables, image_filter))
+        others = _to_global(pose, bodies.robots_seen(image, tables, image_filter))
         if not len(others) or float(np.hypot(*(others - at).T).min()) >= ROBOT_AT_CUBE_M:
             return wall, False
         try:
@@ -299,6 +297,8 @@ class Pusher(Behavior):
             if plan.leg is None:
                 return await self._push(found)
             await self._face(found.x, found.y)
+            if await self._wall_ahead(found, plan.leg):
+                return await self._leave(found, "with a wall ahead of the push along the wall")
             reach = sir.pose.distance(found.x, found.y) - CONTACT_M + plan.leg
             if await motion.straight(d, sir, reach, PUSH_SPEED) is motion.Outcome.STALLED:
                 return Result.STALLED
@@ -313,6 +313,23 @@ class Pusher(Behavior):
                 return cube
             wall = dataclasses.replace(wall, gap=gap)
         return Result.GAVE_UP
+
+    async def _wall_ahead(self, cube: CubeEstimate, leg: float) -> bool:
+        """Whether a push of `leg` metres, straight on past the cube in front, would take
+        it into a wall in view.  Near a corner a leg along one wall can end in the next: a
+        recorded run (seed 6, 1456 s) pushed a cube 26 cm from a corner into it."""
+        pose, image = await self._frame()
+        feet = walls.wall_feet(image, self.sir.tables, self.d.image_filter)
+        heading = math.radians(pose.theta_deg)
+        return walls.wall_ahead(
+            _to_global(pose, feet), (cube.x, cube.y), (math.cos(heading), math.sin(heading)), leg
+        )
+
+    async def _frame(self) -> tuple[Pose2, npt.NDArray[np.uint8]]:
+        """A fresh camera image and the pose it was taken from."""
+        frame = await self.d.camera.frame()
+        state = await self.d.drive.state()
+        return Pose2(state.x, state.y, state.theta_deg), frame.image
 
     async def _sight_again(self, cube: CubeEstimate) -> CubeEstimate | None:
         """Face where the cube was seen and sight it there afresh."""

@@ -190,6 +190,32 @@ CLEAR_M = 0.13
 cube diagonal, and a margin for errors): the route goes out by DETOUR_M first."""
 
 
+AHEAD_LANE_M = 0.06
+"""A wall foot this near the line a pushed cube's centre travels is in its way: half a
+cube's diagonal and a margin.  The wall the cube is pushed along stays farther off, at
+the cube's gap (at least FLUSH_M) or more, as the leg leaves it."""
+AHEAD_MARGIN_M = 0.05
+AHEAD_FEET = 3
+"""Feet in the way for a wall to be ahead: noise scatters single feet by centimetres, a
+wall across the path shows one foot per column."""
+
+
+def wall_ahead(
+    feet: npt.NDArray[np.float64],
+    cube: tuple[float, float],
+    heading: tuple[float, float],
+    leg: float,
+) -> bool:
+    """Whether pushing the cube `leg` metres along unit `heading` would take it into a wall
+    seen (`feet` in the frame of `cube`): the next wall, near a corner."""
+    rel = np.asarray(feet, dtype=np.float64).reshape(-1, 2) - np.asarray(cube)
+    u = np.asarray(heading, dtype=np.float64)
+    along = rel @ u
+    across = np.abs(rel @ np.array([-u[1], u[0]]))
+    ahead = (along > CUBE_HALF_M) & (along <= leg + CUBE_HALF_M + AHEAD_MARGIN_M)
+    return int(np.count_nonzero(ahead & (across < AHEAD_LANE_M))) >= AHEAD_FEET
+
+
 @dataclass(frozen=True)
 class AlongWall:
     """One leg of chapter 8's push of a cube off a wall: where to drive, then how far."""

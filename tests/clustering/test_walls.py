@@ -112,6 +112,24 @@ def test_the_route_goes_out_round_a_cube_it_would_otherwise_hit() -> None:
         assert not walls.in_the_way(a, b, cube)
 
 
+@pytest.mark.parametrize(
+    ("cube", "heading_deg", "ahead"),
+    [
+        ((1.74, 1.85), -23.6, True),  # 26 cm from the right wall: the leg ends in it
+        ((1.0, 1.85), -23.6, False),  # mid-wall: nothing ahead
+        ((1.0, 1.91), -3.0, False),  # flush-ish, pushed along the top wall: that wall is no bar
+        ((1.5, 1.91), -3.0, False),  # 0.5 m from the corner: beyond the leg
+    ],
+)
+def test_a_wall_ahead_of_a_push_along_the_wall_is_seen(
+    cube: tuple[float, float], heading_deg: float, ahead: bool
+) -> None:
+    """From the start of a leg, 0.20 m behind the cube and facing it, as the Pusher is."""
+    feet = seen_feet(cube, walls.START_M, heading_deg)
+    a = math.radians(heading_deg)
+    assert walls.wall_ahead(feet, cube, (math.cos(a), math.sin(a)), walls.LEG_M) is ahead
+
+
 def test_a_cube_is_in_the_way_of_a_drive_that_passes_or_ends_near_it() -> None:
     a, b = (0.0, 0.0), (1.0, 0.0)
     assert walls.in_the_way(a, b, (0.5, walls.CLEAR_M - 0.01))
@@ -170,6 +188,29 @@ async def test_a_pusher_leaves_a_cube_in_the_way_to_the_start_where_it_is(
     (robot,) = world.sim.truth()["robots"]
     seen_in_arena = own_to_arena(robot["pose"], world.sim.odometry(1), (seen.x, seen.y))
     assert math.dist(seen_in_arena, blocker) < 0.05
+
+
+async def test_a_push_along_the_wall_stops_short_of_the_next_wall(
+    world_factory: Callable[..., Awaitable[RunningWorld]], robot_factory: RobotFactory
+) -> None:
+    """Seed 6 at 1456 s, rebuilt: a cube 15 cm below the top wall and 26 cm from the right
+    wall, the cluster point out from the top wall and a little to the right, so the leg
+    along the wall heads for the corner.  The robot leaves the cube short of the right wall."""
+    cube = (1.74, 1.85)
+    world, devices, sir, sir_task = await lockstep_sir(
+        world_factory, robot_factory, (Pose(*cube, 0.0),), (1.6, 1.45, 70.7)
+    )
+    try:
+        cluster = await cluster_at(devices, sir, (1.6, 1.45, 70.7), (1.85, 1.0))
+        assert await sir.look() is not None
+        pusher = Pusher(devices, sir, cluster, Status(1, "implicit"), np.random.default_rng(1))
+        result = await pusher.run()
+    finally:
+        sir_task.cancel()
+    ((x, y, _),) = world.sim.truth()["cubes"]
+    assert result is Result.GAVE_UP
+    assert 2.0 - x > 0.2
+    assert 2.0 - y > walls.FLUSH_M
 
 
 def test_a_cluster_point_behind_a_wall_is_moved_inside() -> None:
