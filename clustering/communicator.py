@@ -11,16 +11,6 @@ The rule (denser, or older) picks the winner; both robots apply it to the same t
 standings, so only the loser acts: it re-bases its frame onto the winner's (framesync), and
 from then on both push to the same point.  Neither waits for the other's consent, so a
 lost message costs a missed meeting, never two robots holding each other's old points.
-
-Often only one of the two notices the meeting: the other was hit from the side, or had
-the first one beside it rather than ahead.  In the 2x2 m arena with 6 robots, 10 of 13
-meetings of a recorded run (seed 1, 900 s) ended with no reply, and none succeeded.  So
-an exploring robot also answers a call (`answer_call`): a Hello of a robot that is still
-listening, sent from where an obstacle beside this robot is, facing it, at the range at
-which this robot sees that obstacle.  It then communicates as if it had met the caller
-itself.  Its answer comes a couple of seconds later, so a caller listens WINDOW_S, and
-measures its range again once the partner stands still, if the partner stopped after it
-measured: the loser needs a range to where the winner's Hello says it is.
 """
 
 from __future__ import annotations
@@ -31,13 +21,7 @@ import math
 from clustering import motion
 from clustering.behavior import Behavior, Result, Status
 from clustering.cluster import ClusterPoint
-from clustering.framesync import (
-    Sighting,
-    circular_mean_deg,
-    facing_each_other,
-    into_partner_frame,
-    wrap_deg,
-)
+from clustering.framesync import Sighting, circular_mean_deg, facing_each_other, into_partner_frame
 from clustering.hello import Hello, HelloInbox, Rule, Standing, beats, identify_partner
 from clustering.sir import SIR
 from robotics.runtime import Devices
@@ -60,13 +44,8 @@ ROBOT_DIAMETER_M = 0.12
 """The PSDs measure rim to rim; the partner's centre is one body diameter farther."""
 COMPASS_READS = 5
 """Compass readings averaged: the relative heading rests on them alone (framesync)."""
-WINDOW_S = 4.0
-"""How long a robot stands still, sending and listening, after its Hello: long enough for
-a robot it calls to stop, face it and answer (about 2.5 s)."""
-ANSWER_DEG = 45.0
-ANSWER_RANGE_M = 0.10
-"""A call is answered if the caller faces within ANSWER_DEG of the obstacle this robot
-sees and its range agrees within ANSWER_RANGE_M: the obstacle is probably the caller."""
+WINDOW_S = 2.0
+"""How long a robot stands still, sending and listening, after its Hello."""
 REPEATS = 2
 FACING_TOLERANCE_DEG = 35.0
 RANGE_TOLERANCE_M = 0.06
@@ -118,10 +97,6 @@ class Communicator(Behavior):
         partner = identify_partner(replies)
         if partner is None:
             return self._abort(f"{len({h.sender for h in replies})} replies")
-        if partner.still_since > measured_at:  # it stopped after we measured: again
-            await sir.poll()
-            assert sir.psd is not None
-            range_m, measured_at = sir.psd.front + ROBOT_DIAMETER_M, d.timer.now()
         if not self._fits(own, range_m, partner):
             return self._abort(f"robot {partner.sender} is not the one in front")
         if beats(standing, partner.standing, self.rule) or not partner.standing.known:
@@ -189,29 +164,3 @@ class Communicator(Behavior):
 
     async def _compass(self) -> float:
         return circular_mean_deg([await self.d.drive.compass() for _ in range(COMPASS_READS)])
-
-
-def answers(call: Hello, compass_deg: float, bearing_deg: float, range_m: float) -> bool:
-    """Whether the obstacle seen at `bearing_deg` off this robot's compass heading, at
-    centre range `range_m`, is probably the robot that sent `call`: the caller faces it
-    from the opposite direction (its own compass heading) at about the same range."""
-    towards_caller = compass_deg + bearing_deg
-    return (
-        abs(wrap_deg(towards_caller - call.sighting.compass_deg - 180.0)) <= ANSWER_DEG
-        and abs(call.range_m - range_m) <= ANSWER_RANGE_M
-    )
-
-
-async def answer_call(inbox: HelloInbox, d: Devices, sir: SIR) -> bool:
-    """Whether a robot calling now is probably the obstacle nearest this one's PSDs (see
-    `answers`).  Reads the compass only when a call is open and an obstacle is near."""
-    assert sir.psd is not None
-    calls = [c for c in inbox.calls(d.timer.now()) if c.sender != d.robot_id]
-    if not calls:
-        return False
-    readings = (sir.psd.front, sir.psd.left, sir.psd.right)
-    reading, axis = min(zip(readings, PSD_AXES_DEG, strict=True))
-    if reading > PARTNER_MAX_M:
-        return False
-    compass = await d.drive.compass()
-    return any(answers(c, compass, axis, reading + ROBOT_DIAMETER_M) for c in calls)

@@ -6,28 +6,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 import pytest
 
 from clustering.broadcaster import PERIOD_S, TIMEOUT_S, BroadcastNode, Point
-from clustering.communicator import answer_call, answers
 from clustering.election import Election
 from clustering.framesync import Sighting
-from clustering.hello import (
-    CALL_FRESH_S,
-    Hello,
-    HelloInbox,
-    Rule,
-    Standing,
-    beats,
-    identify_partner,
-    parse_hello,
-)
+from clustering.hello import Hello, HelloInbox, Rule, Standing, beats, identify_partner, parse_hello
 from clustering.sir import Pose2
-from robotics.psds import PsdReading
 from robotics.radio import Message
 from world.errors import PayloadError
 
@@ -83,60 +71,6 @@ def test_a_known_point_beats_none_and_exactly_one_robot_wins(rule: Rule) -> None
             2, bool(rng.integers(2)), float(rng.choice([0.3, 0.6])), float(rng.choice([5, 9]))
         )
         assert beats(a, b, rule) != beats(b, a, rule)  # both robots reach one verdict
-
-
-# answering a call ------------------------------------------------------------------------------
-def test_a_call_is_answered_from_where_the_caller_faces_at_its_range() -> None:
-    call = hello(2)  # the caller heads 170 degrees by the compass, 0.2 m from its partner
-    assert answers(call, 310.0, 40.0, 0.2)  # seen ahead-left, towards 350 degrees
-    assert answers(call, 350.0 + 40.0, -30.0, 0.25)  # within the tolerances
-    assert not answers(call, 310.0, -40.0, 0.2)  # seen ahead-right: 270 degrees
-    assert not answers(call, 310.0, 40.0, 0.35)  # too far for the caller's range
-
-
-def test_only_recent_calls_of_robots_still_listening_are_open() -> None:
-    inbox = HelloInbox(None)  # type: ignore[arg-type]  # no radio: take() is fed directly
-    for h in (hello(2, t=10.0), hello(3, t=9.0)):
-        inbox.recent.append(h)
-    assert [h.sender for h in inbox.calls(10.5)] == [2]
-    assert inbox.calls(11.2) == []  # sent more than CALL_FRESH_S ago
-    assert CALL_FRESH_S == 1.0
-
-
-@dataclass
-class FakeDrive:
-    heading_deg: float
-    reads: int = 0
-
-    async def compass(self) -> float:
-        self.reads += 1
-        return self.heading_deg
-
-
-def robot_beside(front: float, left: float, right: float, compass: float) -> tuple[Any, Any]:
-    """Stand-ins for the Devices and SIR that `answer_call` reads: clock, id, compass, PSDs."""
-    d = SimpleNamespace(
-        robot_id=7, timer=SimpleNamespace(now=lambda: 10.5), drive=FakeDrive(compass)
-    )
-    return d, SimpleNamespace(psd=PsdReading(front, left, right, 10.5))
-
-
-async def test_an_exploring_robot_answers_the_robot_beside_it_calling() -> None:
-    inbox = HelloInbox(None)  # type: ignore[arg-type]
-    inbox.recent.append(hello(2, t=10.0))
-    d, sir = robot_beside(0.9, 0.08, 0.9, 310.0)  # the caller on the front-left PSD
-    assert await answer_call(inbox, d, sir)
-    d, sir = robot_beside(0.9, 0.9, 0.08, 310.0)  # something on the front-right instead
-    assert not await answer_call(inbox, d, sir)
-    d, sir = robot_beside(0.9, 0.9, 0.9, 310.0)  # nothing near: the compass is not read
-    assert not await answer_call(inbox, d, sir) and d.drive.reads == 0
-
-
-async def test_a_robot_does_not_answer_its_own_call() -> None:
-    inbox = HelloInbox(None)  # type: ignore[arg-type]
-    inbox.recent.append(hello(7, t=10.0))
-    d, sir = robot_beside(0.9, 0.08, 0.9, 310.0)
-    assert not await answer_call(inbox, d, sir)
 
 
 # the wire format, and bad input ------------------------------------------------------------------
