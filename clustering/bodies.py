@@ -21,12 +21,12 @@ import numpy as np
 import numpy.typing as npt
 
 from clustering.vision import DistanceTables, runs
+from clustering.walls import CUBE_HALF_M
 from robotics.imagefilter import NO_HUE, ImageFilter
 
 MIN_COLUMNS = 3
 """Columns a body must span to count: a robot 1 m off still spans nine."""
 BODY_RADIUS_M = 0.06
-CUBE_HALF_M = 0.025
 """The tables give the centre of a cube whose front is on a row; a body whose front is
 there has its centre half a cube nearer and a body radius farther."""
 

@@ -15,7 +15,9 @@ Steps, as numbered in the thesis:
 9. push the cube along a curve to the cluster point.
 A cube with too little room behind it for steps 5 to 8, near a wall, is pushed along the
 wall first and off it at a shallow angle: the re-designed approach of thesis chapter 8
-(`clustering.walls`).  While pushing, a cube that is no longer in front (PSD and camera)
+(`clustering.walls`).  On the way the robot looks for a second cube in its path and for
+the next wall ahead of a leg, and it leaves a cube near a wall to another robot already
+at it (`clustering.bodies`): each of these lost cubes to the walls in recorded runs.  While pushing, a cube that is no longer in front (PSD and camera)
 is lost; the robot backs up and looks 20 degrees to either side to find it again, or
 gives up.
 """

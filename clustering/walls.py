@@ -195,6 +195,7 @@ AHEAD_LANE_M = 0.06
 cube's diagonal and a margin.  The wall the cube is pushed along stays farther off, at
 the cube's gap (at least FLUSH_M) or more, as the leg leaves it."""
 AHEAD_MARGIN_M = 0.05
+"""Room left between the cube's front at the leg's end and a wall past it."""
 AHEAD_FEET = 3
 """Feet in the way for a wall to be ahead: noise scatters single feet by centimetres, a
 wall across the path shows one foot per column."""
