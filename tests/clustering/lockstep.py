@@ -6,7 +6,11 @@ import asyncio
 import math
 from collections.abc import Awaitable, Callable
 
+import numpy as np
+
+from clustering.behavior import Result, Status
 from clustering.cluster import ClusterPoint
+from clustering.pusher import Pusher
 from clustering.sir import SIR
 from clustering.vision import default_tables
 from robotics.runtime import Devices
@@ -27,16 +31,38 @@ async def lockstep_sir(
     robot_factory: RobotFactory,
     cubes: tuple[Pose, ...],
     pose: tuple[float, float, float],
+    others: tuple[tuple[float, float], ...] = (),
 ) -> tuple[RunningWorld, Devices, SIR, asyncio.Task[None]]:
     """A noiseless 2x2 m lockstep world and robot 1 at `pose` (x, y, degrees), with its SIR
-    running and polled once; the caller cancels the task."""
+    running and polled once; the caller cancels the task.  Robots 2, 3, ... stand idle at
+    `others`."""
     scenario = Scenario(width=2.0, height=2.0, noise=NoiseModel.off(), cubes=cubes)
     world = await world_factory(scenario)
     devices = await robot_factory(world, 1, pose=(pose[0], pose[1], math.radians(pose[2])))
+    for robot_id, (x, y) in enumerate(others, start=2):
+        await robot_factory(world, robot_id, pose=(x, y, 0.0))
     sir = SIR(devices, default_tables())
     sir_task = asyncio.create_task(sir.run())
     await sir.poll()
     return world, devices, sir, sir_task
+
+
+async def run_pusher(
+    devices: Devices,
+    sir: SIR,
+    sir_task: asyncio.Task[None],
+    start: tuple[float, float, float],
+    point: tuple[float, float],
+) -> Result:
+    """One Pusher run on the cube robot 1 sees from `start`, pushing to a cluster point at
+    `point` in the arena (`cluster_at`); SIR's task is cancelled after."""
+    try:
+        cluster = await cluster_at(devices, sir, start, point)
+        assert await sir.look() is not None
+        status = Status(devices.robot_id, "implicit")
+        return await Pusher(devices, sir, cluster, status, np.random.default_rng(1)).run()
+    finally:
+        sir_task.cancel()
 
 
 async def cluster_at(

@@ -9,12 +9,11 @@ from collections.abc import Awaitable, Callable
 import numpy as np
 import pytest
 
-from clustering.behavior import Result, Status
+from clustering.behavior import Result
 from clustering.bodies import robots_seen
-from clustering.pusher import Pusher
 from clustering.vision import default_tables
 from robotics.imagefilter import ImageFilter
-from tests.clustering.lockstep import cluster_at, lockstep_sir
+from tests.clustering.lockstep import lockstep_sir, run_pusher
 from tests.helpers import RunningWorld
 from tests.robotics.conftest import RobotFactory
 from world.model import Pose, Scenario
@@ -78,17 +77,13 @@ async def test_a_pusher_leaves_a_cube_by_a_wall_to_the_robot_at_it(
     standing by it, the Pusher leaves it alone; with none, it pushes it off the wall."""
     cube = (1.0, 1.84)
     world, devices, sir, sir_task = await lockstep_sir(
-        world_factory, robot_factory, (Pose(*cube, 0.0),), (1.0, 1.4, 90.0)
+        world_factory,
+        robot_factory,
+        (Pose(*cube, 0.0),),
+        (1.0, 1.4, 90.0),
+        () if other is None else (other,),
     )
-    try:
-        if other is not None:
-            await robot_factory(world, 2, pose=(*other, 0.0))
-        cluster = await cluster_at(devices, sir, (1.0, 1.4, 90.0), (0.4, 1.0))
-        assert await sir.look() is not None
-        pusher = Pusher(devices, sir, cluster, Status(1, "implicit"), np.random.default_rng(1))
-        result = await pusher.run()
-    finally:
-        sir_task.cancel()
+    result = await run_pusher(devices, sir, sir_task, (1.0, 1.4, 90.0), (0.4, 1.0))
     ((x, y, _),) = world.sim.truth()["cubes"]
     if other is not None:
         assert result is Result.GAVE_UP

@@ -10,13 +10,12 @@ import numpy.typing as npt
 import pytest
 
 from clustering import walls
-from clustering.behavior import Result, Status
+from clustering.behavior import Result
 from clustering.cluster import OFF_WALL_M, ClusterPoint, scan_density
-from clustering.pusher import Pusher
 from clustering.vision import default_tables
 from clustering.walls import Corner, WallStretch, plan_along_wall, wall_behind, wall_feet
 from robotics.imagefilter import ImageFilter
-from tests.clustering.lockstep import cluster_at, lockstep_sir, rotated
+from tests.clustering.lockstep import lockstep_sir, rotated, run_pusher
 from tests.helpers import RunningWorld
 from tests.robotics.conftest import RobotFactory
 from viewer.frames import own_to_arena
@@ -149,13 +148,7 @@ async def test_a_pusher_brings_a_cube_off_a_wall_to_its_cluster(
     world, devices, sir, sir_task = await lockstep_sir(
         world_factory, robot_factory, (Pose(*cube, 0.0),), (1.1, 1.47, 100.0)
     )
-    try:
-        cluster = await cluster_at(devices, sir, (1.1, 1.47, 100.0), (0.5, 1.1))
-        assert await sir.look() is not None
-        pusher = Pusher(devices, sir, cluster, Status(1, "implicit"), np.random.default_rng(1))
-        await pusher.run()
-    finally:
-        sir_task.cancel()
+    await run_pusher(devices, sir, sir_task, (1.1, 1.47, 100.0), (0.5, 1.1))
     ((x, y, _),) = world.sim.truth()["cubes"]
     assert 2.0 - y > walls.ROOM_M
     assert math.hypot(x - 0.5, y - 1.1) < 0.25
@@ -172,14 +165,8 @@ async def test_a_pusher_leaves_a_cube_in_the_way_to_the_start_where_it_is(
     world, devices, sir, sir_task = await lockstep_sir(
         world_factory, robot_factory, (Pose(*target, 0.0), Pose(*blocker, 0.0)), (1.5, 1.49, 50.0)
     )
-    try:
-        cluster = await cluster_at(devices, sir, (1.5, 1.49, 50.0), (1.33, 0.88))
-        assert await sir.look() is not None
-        pusher = Pusher(devices, sir, cluster, Status(1, "implicit"), np.random.default_rng(1))
-        result = await pusher.run()
-        seen = sir.cube
-    finally:
-        sir_task.cancel()
+    result = await run_pusher(devices, sir, sir_task, (1.5, 1.49, 50.0), (1.33, 0.88))
+    seen = sir.cube
     (tx, ty, _), (bx, by, _) = world.sim.truth()["cubes"]
     assert math.dist((bx, by), blocker) < 0.01
     assert math.dist((tx, ty), target) < 0.01
@@ -200,13 +187,7 @@ async def test_a_push_along_the_wall_stops_short_of_the_next_wall(
     world, devices, sir, sir_task = await lockstep_sir(
         world_factory, robot_factory, (Pose(*cube, 0.0),), (1.6, 1.45, 70.7)
     )
-    try:
-        cluster = await cluster_at(devices, sir, (1.6, 1.45, 70.7), (1.85, 1.0))
-        assert await sir.look() is not None
-        pusher = Pusher(devices, sir, cluster, Status(1, "implicit"), np.random.default_rng(1))
-        result = await pusher.run()
-    finally:
-        sir_task.cancel()
+    result = await run_pusher(devices, sir, sir_task, (1.6, 1.45, 70.7), (1.85, 1.0))
     ((x, y, _),) = world.sim.truth()["cubes"]
     assert result is Result.GAVE_UP
     assert 2.0 - x > 0.2
