@@ -85,7 +85,10 @@ async def test_a_robot_added_mid_run_joins_and_takes_part() -> None:
 
 
 async def test_a_hung_robot_is_skipped_then_rejoins() -> None:
-    rep = await run(small_config([FaultSpec(schedule.HANG_ROBOT, 5.0, robot=2, duration=2.5)]))
+    # 2 s: 1 s past the straggler timeout and 1 s short of the 3 s Zenoh lease.  With the
+    # tool's default of 2.5 s, a clean-clone CI beside three 6-robot runs saw the lease
+    # expire (0.5 s of margin), and the robot did not come back within 45 s.
+    rep = await run(small_config([FaultSpec(schedule.HANG_ROBOT, 5.0, robot=2, duration=2.0)]))
     show(rep)
     (hang,) = rep["faults"]
     assert hang["ok"], hang
