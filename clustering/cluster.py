@@ -116,7 +116,7 @@ class Scan:
 async def scan_density(d: Devices, sir: SIR) -> Scan:
     """Three images at -20, 0 and +20 degrees from where the robot stands (6.2.2)."""
     images = []
-    feet = []
+    feet = [np.empty((0, 2))]
     here = 0.0
     for heading in SCAN_HEADINGS_DEG:
         await motion.turn(d, sir, heading - here)
@@ -124,11 +124,11 @@ async def scan_density(d: Devices, sir: SIR) -> Scan:
         image = (await d.camera.frame()).image
         images.append(image)
         pose = sir.pose
-        feet += [pose.to_global(*f) for f in walls.wall_feet(image, sir.tables, d.image_filter)]
+        feet.append(pose.points_to_global(walls.wall_feet(image, sir.tables, d.image_filter)))
     await motion.turn(d, sir, -here)
     state = await d.drive.state()
     est = density(images, sir.tables, d.image_filter, SCAN_HEADINGS_DEG)
-    seen = np.array(feet, dtype=np.float64).reshape(-1, 2)
+    seen = np.concatenate(feet)
     if est.centre is None:
         return Scan(est.density, None, walls=seen)
     pose = Pose2(state.x, state.y, state.theta_deg)

@@ -249,9 +249,9 @@ class Pusher(Behavior):
         pose, image = await self._frame()
         tables, image_filter = self.sir.tables, self.d.image_filter
         at = (cube.x, cube.y)
-        seen = _to_global(pose, walls.wall_feet(image, tables, image_filter))
+        seen = pose.points_to_global(walls.wall_feet(image, tables, image_filter))
         wall = walls.wall_behind(seen, at, walls.ROOM_M)
-        others = _to_global(pose, bodies.robots_seen(image, tables, image_filter))
+        others = pose.points_to_global(bodies.robots_seen(image, tables, image_filter))
         if not len(others) or float(np.hypot(*(others - at).T).min()) >= ROBOT_AT_CUBE_M:
             return wall, False
         try:
@@ -324,7 +324,10 @@ class Pusher(Behavior):
         feet = walls.wall_feet(image, self.sir.tables, self.d.image_filter)
         heading = math.radians(pose.theta_deg)
         return walls.wall_ahead(
-            _to_global(pose, feet), (cube.x, cube.y), (math.cos(heading), math.sin(heading)), leg
+            pose.points_to_global(feet),
+            (cube.x, cube.y),
+            (math.cos(heading), math.sin(heading)),
+            leg,
         )
 
     async def _frame(self) -> tuple[Pose2, npt.NDArray[np.uint8]]:
@@ -466,8 +469,3 @@ class Pusher(Behavior):
         await self.cluster.keep_off_walls(d, sir, scan.walls - moved)
         await self._turn_away()
         return Result.DONE
-
-
-def _to_global(pose: Pose2, points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """(N, 2) points seen from `pose`, (forward, left), in the robot's own frame."""
-    return np.array([pose.to_global(f, left) for f, left in points]).reshape(-1, 2)

@@ -16,6 +16,9 @@ import asyncio
 import math
 from dataclasses import dataclass
 
+import numpy as np
+import numpy.typing as npt
+
 from clustering.vision import DistanceTables, detect_cube
 from robotics.drive import DriveState
 from robotics.errors import WorldUnavailable
@@ -60,6 +63,11 @@ class Pose2:
         return self.x + math.cos(th) * fx - math.sin(th) * ly, self.y + math.sin(
             th
         ) * fx + math.cos(th) * ly
+
+    def points_to_global(self, points: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """(N, 2) local points (forward, left), such as wall feet seen, in the global frame."""
+        local = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        return np.array([self.to_global(f, left) for f, left in local]).reshape(-1, 2)
 
     def bearing_deg(self, gx: float, gy: float) -> float:
         fx, ly = self.to_local(gx, gy)
