@@ -1,7 +1,7 @@
 """Explorer (thesis 6.2.5): drive straight, turn away from obstacles and from the own cluster.
 
 It returns when a cube is seen (outside the own cluster), when the wheels stall, or when
-another robot is probably met.  Turning away from an obstacle goes on until every PSD is
+another robot is probably met (it comes closer, or it calls this one on the radio).  Turning away from an obstacle goes on until every PSD is
 free; a trapped robot slowly lowers the obstacle threshold.  The own cluster point is
 avoided, except after the cycles c-o-c, c-s-o-c, c-o-s-c or c-s-o-s-c (c: cluster-point
 avoidance, o: obstacle avoidance, s: straight driving), which allow crossing it.
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Awaitable, Callable
 
 import numpy as np
 
@@ -49,10 +50,13 @@ class Explorer(Behavior):
         status: Status,
         rng: np.random.Generator,
         watch: ClosingWatch | None = None,
+        called: Callable[[Devices, SIR], Awaitable[bool]] | None = None,
     ) -> None:
         self.d, self.sir, self.cluster, self.status, self.rng = d, sir, cluster, status, rng
         self.watch = watch
         """Set by the communicating strategies: return ROBOT_FOUND on a moving obstacle."""
+        self.called = called
+        """Set by them too: return ROBOT_FOUND when the robot beside this one calls it."""
         self.trace: deque[str] = deque(maxlen=5)
         self.cross_until = -math.inf
         self.threshold = OBSTACLE_M
@@ -83,6 +87,9 @@ class Explorer(Behavior):
                 await d.drive.stop()
                 return Result.STALLED
             if self.watch is not None and self.watch.robot_ahead(sir.pose, sir.psd.front):
+                await d.drive.stop()
+                return Result.ROBOT_FOUND
+            if self.called is not None and await self.called(d, sir):
                 await d.drive.stop()
                 return Result.ROBOT_FOUND
             if self._cube_worth_pushing():

@@ -26,6 +26,8 @@ log = logging.getLogger("swarm.robot")
 KIND = "hello"
 RECENT = 32
 """Hellos kept for the Communicator; more than any meeting can produce."""
+CALL_FRESH_S = 1.0
+"""A Hello this recent is a call that a robot may still answer (`HelloInbox.calls`)."""
 BOUND_M = 1e3
 """Largest coordinate or range a peer may claim (a frame drifts, but not by a kilometre)."""
 
@@ -140,6 +142,10 @@ class HelloInbox:
 
     def since(self, t: float) -> list[Hello]:
         return [h for h in self.recent if h.t_sent >= t]
+
+    def calls(self, now: float) -> list[Hello]:
+        """Hellos of robots listening still: sent within CALL_FRESH_S, their window open."""
+        return [h for h in self.since(now - CALL_FRESH_S) if h.still_until >= now]
 
     def take(self, msg: Message) -> None:
         try:

@@ -8,7 +8,7 @@ parts and add communication.
 
 from __future__ import annotations
 
-from collections.abc import Coroutine
+from collections.abc import Awaitable, Callable, Coroutine
 from dataclasses import dataclass
 from typing import Any
 
@@ -50,13 +50,15 @@ def build_parts(
     seed: int,
     cluster: ClusterPoint | None = None,
     watch: ClosingWatch | None = None,
+    called: Callable[[Devices, SIR], Awaitable[bool]] | None = None,
 ) -> Parts:
-    """`cluster`: a ClusterPoint subclass; `watch`: let the Explorer report moving obstacles."""
+    """`cluster`: a ClusterPoint subclass; `watch` and `called`: let the Explorer report
+    moving obstacles, and robots calling it (clustering.explorer)."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, devices.robot_id, 0xC1]))
     sir = SIR(devices, default_tables())
     point = ClusterPoint() if cluster is None else cluster
     behaviors: dict[str, Behavior] = {
-        "explore": Explorer(devices, sir, point, status, rng, watch),
+        "explore": Explorer(devices, sir, point, status, rng, watch, called),
         "push": Pusher(devices, sir, point, status, rng),
         "avoid": Avoider(devices, sir, rng),
     }

@@ -1,8 +1,8 @@
 """Strategies `local` (thesis case 2, 4.6, 6.2.4) and `age` (Iske and Rueckert 2001).
 
 The implicit strategy plus the Communicator: meeting a robot while exploring (a collision,
-6.2.4, or an obstacle coming closer, clustering.closing) leads to communicating, then to
-avoiding.  The priority avoidance >
+6.2.4, an obstacle coming closer, clustering.closing, or a call from the robot beside,
+clustering.communicator) leads to communicating, then to avoiding.  The priority avoidance >
 pushing > communication > exploration (6.1) holds: a push is never broken off to talk,
 and a collision while pushing is avoided as before.  `local` lets the denser cluster point
 win a meeting, `age` the older one.  Robots may start anywhere: the meeting itself
@@ -12,13 +12,14 @@ synchronises their frames (clustering.framesync).
 from __future__ import annotations
 
 from collections.abc import Coroutine
+from functools import partial
 from typing import Any
 
 from clustering import implicit
 from clustering.behavior import Result, Status
 from clustering.closing import ClosingWatch
 from clustering.commander import Commander
-from clustering.communicator import Communicator
+from clustering.communicator import Communicator, answer_call
 from clustering.hello import HelloInbox, Rule
 from robotics.runtime import Devices
 
@@ -38,8 +39,10 @@ def transition(current: str, result: Result) -> str:
 def communicating_tasks(
     devices: Devices, status: Status, seed: int, rule: Rule
 ) -> list[Coroutine[Any, Any, None]]:
-    parts = implicit.build_parts(devices, status, seed, watch=ClosingWatch())
     inbox = HelloInbox(devices.radio)
+    parts = implicit.build_parts(
+        devices, status, seed, watch=ClosingWatch(), called=partial(answer_call, inbox)
+    )
     parts.behaviors["communicate"] = Communicator(
         devices, parts.sir, parts.cluster, status, inbox, rule
     )

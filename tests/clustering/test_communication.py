@@ -5,19 +5,36 @@ Hello wire format with bad input, and the broadcast election with takeover (thes
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 import pytest
 
+from clustering.bodies import robots_seen
 from clustering.broadcaster import PERIOD_S, TIMEOUT_S, BroadcastNode, Point
+from clustering.communicator import answer_call, answers, partner_among, robot_ahead
 from clustering.election import Election
 from clustering.framesync import Sighting
-from clustering.hello import Hello, HelloInbox, Rule, Standing, beats, identify_partner, parse_hello
+from clustering.hello import (
+    CALL_FRESH_S,
+    Hello,
+    HelloInbox,
+    Rule,
+    Standing,
+    beats,
+    identify_partner,
+    parse_hello,
+)
 from clustering.sir import Pose2
+from clustering.vision import default_tables
+from robotics.imagefilter import ImageFilter
+from robotics.psds import PsdReading
 from robotics.radio import Message
 from world.errors import PayloadError
+from world.model import Pose, Scenario
+from world.sim import Simulation
 
 
 def hello(sender: int, t: float = 10.0, density: float = 0.5, founded: float = 3.0) -> Hello:
@@ -47,6 +64,18 @@ def test_exactly_one_robot_replying_is_the_partner_and_its_latest_word_counts() 
     assert only is not None and only.sender == 4 and only.t_sent == 11.0
 
 
+def test_a_reply_that_fits_no_meeting_with_this_robot_is_not_counted() -> None:
+    """Robot 2 faces us (compass 170 against our 350) at our range; robot 3 met someone
+    else near by, robot 4 faces us from 0.3 m.  Only robot 2 fits, so it is the partner."""
+    own = Sighting(Pose2(0.0, 0.0, 0.0), 350.0)
+    other = replace(hello(3), sighting=Sighting(Pose2(0.0, 0.0, 0.0), 80.0))
+    far = replace(hello(4), range_m=0.3)
+    partner = partner_among([hello(2), other, far], own, 0.2)
+    assert partner is not None and partner.sender == 2
+    assert partner_among([other, far], own, 0.2) is None  # none fits
+    assert partner_among([hello(2), replace(hello(5), range_m=0.24)], own, 0.2) is None  # two
+
+
 # which cluster point wins -------------------------------------------------------------------------
 def test_the_denser_point_wins_under_the_density_rule() -> None:
     dense, sparse = Standing(5, True, 0.9, 100.0), Standing(2, True, 0.4, 10.0)
@@ -71,6 +100,88 @@ def test_a_known_point_beats_none_and_exactly_one_robot_wins(rule: Rule) -> None
             2, bool(rng.integers(2)), float(rng.choice([0.3, 0.6])), float(rng.choice([5, 9]))
         )
         assert beats(a, b, rule) != beats(b, a, rule)  # both robots reach one verdict
+
+
+# answering a call ------------------------------------------------------------------------------
+def test_a_call_is_answered_from_where_the_caller_faces_at_its_range() -> None:
+    call = hello(2)  # the caller heads 170 degrees by the compass, 0.2 m from its partner
+    assert answers(call, 310.0, 40.0, 0.2)  # seen ahead-left, towards 350 degrees
+    assert answers(call, 350.0 + 40.0, -30.0, 0.25)  # within the tolerances
+    assert not answers(call, 310.0, -40.0, 0.2)  # seen ahead-right: 270 degrees
+    assert not answers(call, 310.0, 40.0, 0.35)  # too far for the caller's range
+
+
+def test_only_recent_calls_of_robots_still_listening_are_open() -> None:
+    inbox = HelloInbox(None)  # type: ignore[arg-type]  # no radio: take() is fed directly
+    for h in (hello(2, t=10.0), hello(3, t=9.0)):
+        inbox.recent.append(h)
+    assert [h.sender for h in inbox.calls(10.5)] == [2]
+    assert inbox.calls(11.2) == []  # sent more than CALL_FRESH_S ago
+    assert CALL_FRESH_S == 1.0
+
+
+@dataclass
+class FakeDrive:
+    heading_deg: float
+    reads: int = 0
+
+    async def compass(self) -> float:
+        self.reads += 1
+        return self.heading_deg
+
+
+def robot_beside(front: float, left: float, right: float, compass: float) -> tuple[Any, Any]:
+    """Stand-ins for the Devices and SIR that `answer_call` reads: clock, id, compass, PSDs."""
+    d = SimpleNamespace(
+        robot_id=7, timer=SimpleNamespace(now=lambda: 10.5), drive=FakeDrive(compass)
+    )
+    return d, SimpleNamespace(psd=PsdReading(front, left, right, 10.5))
+
+
+async def test_an_exploring_robot_answers_the_robot_beside_it_calling() -> None:
+    inbox = HelloInbox(None)  # type: ignore[arg-type]
+    inbox.recent.append(hello(2, t=10.0))
+    d, sir = robot_beside(0.9, 0.08, 0.9, 310.0)  # the caller on the front-left PSD
+    assert await answer_call(inbox, d, sir)
+    d, sir = robot_beside(0.9, 0.9, 0.08, 310.0)  # something on the front-right instead
+    assert not await answer_call(inbox, d, sir)
+    d, sir = robot_beside(0.9, 0.9, 0.9, 310.0)  # nothing near: the compass is not read
+    assert not await answer_call(inbox, d, sir) and d.drive.reads == 0
+
+
+async def test_a_robot_does_not_answer_its_own_call() -> None:
+    inbox = HelloInbox(None)  # type: ignore[arg-type]
+    inbox.recent.append(hello(7, t=10.0))
+    d, sir = robot_beside(0.9, 0.08, 0.9, 310.0)
+    assert not await answer_call(inbox, d, sir)
+
+
+# a robot in front, by the camera ---------------------------------------------------------------
+def seen_from(sim: Simulation) -> np.ndarray:
+    """The robot bodies in robot 1's camera frame, with the scenario's camera noise."""
+    sim.record(1).rng = np.random.default_rng(4)
+    return robots_seen(sim.camera_frame(1), default_tables(), ImageFilter())
+
+
+@pytest.mark.parametrize("gap", [0.08, 0.12, 0.2])
+def test_a_robot_faced_at_the_psd_range_is_in_view(gap: float) -> None:
+    """After `_keep_distance` the gap is 8 to 15 cm; the centre range is gap + diameter."""
+    sim = Simulation(Scenario())
+    sim.spawn(1, Pose(0.6, 1.0, 0.0))
+    sim.spawn(2, Pose(0.72 + gap, 1.02, 2.0))
+    assert robot_ahead(seen_from(sim), gap + 0.12)
+
+
+@pytest.mark.parametrize(
+    "other",
+    [None, Pose(0.9, 1.2, 0.0)],  # only the wall ahead; a robot in view, but off to the side
+)
+def test_a_wall_is_not_a_robot_in_front(other: Pose | None) -> None:
+    sim = Simulation(Scenario(width=1.0, height=2.0))
+    sim.spawn(1, Pose(0.76, 1.0, 0.0))  # 0.12 m between its rim and the right wall
+    if other is not None:
+        sim.spawn(2, other)
+    assert not robot_ahead(seen_from(sim), 0.24)
 
 
 # the wire format, and bad input ------------------------------------------------------------------
