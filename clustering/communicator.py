@@ -104,8 +104,10 @@ class Communicator(Behavior):
         range_m = await self._face_nearest()
         if range_m is None:
             return self._abort("nothing near")
-        if not await self._robot_in_view(range_m):
-            return self._abort("no robot in view")
+        seen = await self._robots_in_view()
+        if not robot_ahead(seen, range_m):
+            where = ", ".join(f"({f:.2f}, {left:+.2f})" for f, left in seen)
+            return self._abort(f"no robot in view at {range_m:.2f} m; bodies at [{where}]")
         own = Sighting(sir.pose, await self._compass())
         measured_at = d.timer.now()
         standing = Standing(
@@ -189,12 +191,9 @@ class Communicator(Behavior):
         assert sir.psd is not None
         return sir.psd.front + ROBOT_DIAMETER_M
 
-    async def _robot_in_view(self, range_m: float) -> bool:
-        """Whether the camera sees a robot where the PSD sees the obstacle ahead."""
+    async def _robots_in_view(self) -> npt.NDArray[np.float64]:
         frame = await self.d.camera.frame()
-        return robot_ahead(
-            bodies.robots_seen(frame.image, self.sir.tables, self.d.image_filter), range_m
-        )
+        return bodies.robots_seen(frame.image, self.sir.tables, self.d.image_filter)
 
     async def _compass(self) -> float:
         return circular_mean_deg([await self.d.drive.compass() for _ in range(COMPASS_READS)])
