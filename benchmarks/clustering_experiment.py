@@ -65,7 +65,8 @@ def run_one(strategy: str, seed: int, args: argparse.Namespace, out: Path) -> di
     ]
     if args.resume and report.exists():
         reused: dict[str, Any] = json.loads(report.read_text())
-        return reused
+        if finished(reused, args.timeout_sim):
+            return reused
     started = time.monotonic()
     subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
     if not report.exists():
@@ -78,6 +79,14 @@ def run_one(strategy: str, seed: int, args: argparse.Namespace, out: Path) -> di
         }
     data: dict[str, Any] = json.loads(report.read_text())
     return data
+
+
+def finished(report: dict[str, Any], limit: float) -> bool:
+    """Whether a report is of a whole run: one a signal cut short (a killed experiment)
+    must be run again, not counted as a failure."""
+    if report.get("interrupted"):
+        return False
+    return bool(report.get("clustered")) or report.get("sim_time_s", 0.0) >= limit - 1.0
 
 
 def quartiles(values: list[float]) -> str:

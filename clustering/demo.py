@@ -240,6 +240,7 @@ async def run(args: argparse.Namespace) -> int:
             "time_to_single_cluster_s": progress.time_to_single,
             "time_to_90pct_s": progress.time_to_90,
             "sim_time_s": m.get("t", 0.0),
+            "interrupted": stop.is_set(),
             "wall_time_s": time.monotonic() - progress.started_wall,
             "cubes": m.get("cubes"),
             "largest_cluster": m.get("largest"),

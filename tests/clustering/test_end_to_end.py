@@ -31,6 +31,7 @@ REPORT_FIELDS = {
     "time_to_single_cluster_s",
     "time_to_90pct_s",
     "sim_time_s",
+    "interrupted",
     "wall_time_s",
     "cubes",
     "largest_cluster",
