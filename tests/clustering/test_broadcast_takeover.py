@@ -10,10 +10,12 @@ heartbeats stop, and robot 2 must announce the same point.
 from __future__ import annotations
 
 import asyncio
+import math
 
 import pytest
 
-from clustering.broadcaster import Broadcaster, Point, SharedFrameClusterPoint
+from clustering.broadcaster import Broadcaster, BroadcastNode, Point, SharedFrameClusterPoint
+from tests.clustering.lockstep import lockstep_sir
 from tests.helpers import RunningWorld
 from tests.robotics.support import EMPTY, poll
 
@@ -58,3 +60,28 @@ async def test_the_broadcaster_is_elected_and_replaced_with_the_point_retained(
         for task in tasks.values():
             task.cancel()
         await asyncio.gather(*tasks.values(), return_exceptions=True)
+
+
+async def test_a_drift_correction_keeps_the_announced_point_held(
+    world_factory, robot_factory
+) -> None:  # type: ignore[no-untyped-def]
+    """A robot holding the announced point corrects its frame by 0.35 m (a wall in view, or
+    the centre of density): its push target moves, the point it holds in the common frame
+    does not, so it is not told to adopt the announced point again.  A new point does move."""
+    _, devices, sir, sir_task = await lockstep_sir(
+        world_factory, robot_factory, (), (1.0, 1.0, 0.0)
+    )
+    try:
+        cluster = SharedFrameClusterPoint()
+        await cluster.adopt(devices, sir, 0.4, -0.3, 0.7, 12.0)
+        node = BroadcastNode(devices.robot_id, 0.0)
+        node.best = cluster.point()
+        before = sir.pose
+        assert await cluster.move(devices, sir, 0.35, 0.0) == (0.35, 0.0)
+        await sir.poll()
+        assert math.isclose(sir.pose.x, before.x - 0.35, abs_tol=1e-3)  # the frame moved
+        assert cluster.point() == node.best and node.wanted(cluster.point()) is None
+        await cluster.adopt(devices, sir, 0.5, 0.0, 0.9, 20.0)  # a denser spot: a new point
+        assert cluster.point() == Point(0.9, -0.3, 0.9, 20.0)
+    finally:
+        sir_task.cancel()
