@@ -106,6 +106,8 @@ class Communicator(Behavior):
             return self._abort("nothing near")
         seen = await self._robots_in_view()
         if not robot_ahead(seen, range_m):
+            range_m, seen = await self._face_body(seen, range_m)
+        if not robot_ahead(seen, range_m):
             where = ", ".join(f"({f:.2f}, {left:+.2f})" for f, left in seen)
             return self._abort(f"no robot in view at {range_m:.2f} m; bodies at [{where}]")
         own = Sighting(sir.pose, await self._compass())
@@ -191,6 +193,24 @@ class Communicator(Behavior):
         assert sir.psd is not None
         return sir.psd.front + ROBOT_DIAMETER_M
 
+    async def _face_body(
+        self, seen: npt.NDArray[np.float64], range_m: float
+    ) -> tuple[float, npt.NDArray[np.float64]]:
+        """Turn to the nearest robot body in view, if one is near, and measure again.
+
+        The PSD sweep faces the nearest obstacle to within 20 degrees, and a partner that
+        moves meanwhile (it backs off, or closes in) is not there any more: in a recorded
+        run (seed 1, 900 s) 4 of 16 tries faced open floor or a wall while the camera
+        showed the partner 0.2 m off and 25 degrees aside."""
+        near = seen[np.hypot(seen[:, 0], seen[:, 1]) <= PARTNER_MAX_M + ROBOT_DIAMETER_M]
+        if not len(near):
+            return range_m, seen
+        forward, left = near[np.argmin(np.hypot(near[:, 0], near[:, 1]))]
+        await motion.turn(self.d, self.sir, math.degrees(math.atan2(left, forward)))
+        await self.sir.poll()
+        assert self.sir.psd is not None
+        return self.sir.psd.front + ROBOT_DIAMETER_M, await self._robots_in_view()
+
     async def _robots_in_view(self) -> npt.NDArray[np.float64]:
         frame = await self.d.camera.frame()
         return bodies.robots_seen(frame.image, self.sir.tables, self.d.image_filter)
@@ -229,9 +249,11 @@ def partner_among(replies: list[Hello], own: Sighting, range_m: float) -> Hello 
 
 def robot_ahead(seen: npt.NDArray[np.float64], range_m: float) -> bool:
     """Whether one of the robot bodies `seen` (forward, left) stands straight ahead at the
-    centre range `range_m`.  Walls and cubes look the same as robots to the PSDs; a Hello
-    sent for one of them misleads the robots that hear it, and with an unlimited radio range
-    those are robots anywhere in the arena."""
+    centre range `range_m`, near enough to have been met (PARTNER_MAX_M).  Walls and cubes
+    look the same as robots to the PSDs; a Hello sent for one of them misleads the robots
+    that hear it, and with an unlimited radio range those are robots anywhere in the arena."""
+    if range_m > PARTNER_MAX_M + ROBOT_DIAMETER_M:
+        return False
     near = np.abs(seen[:, 0] - range_m) <= SEEN_RANGE_M
     return bool(np.any(near & (np.abs(seen[:, 1]) <= SEEN_LATERAL_M)))
 

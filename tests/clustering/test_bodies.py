@@ -1,5 +1,5 @@
-"""Other robots in the camera image (thesis chapter 3), and a Pusher leaving a cube near a
-wall to the robot already at it."""
+"""Other robots in the camera image (thesis chapter 3): a Pusher leaving a cube near a wall
+to the robot already at it, and a Communicator turning to the robot it sees."""
 
 from __future__ import annotations
 
@@ -9,8 +9,11 @@ from collections.abc import Awaitable, Callable
 import numpy as np
 import pytest
 
-from clustering.behavior import Result
+from clustering.behavior import Result, Status
 from clustering.bodies import robots_seen
+from clustering.cluster import ClusterPoint
+from clustering.communicator import Communicator, robot_ahead
+from clustering.hello import HelloInbox, Rule
 from clustering.vision import default_tables
 from robotics.imagefilter import ImageFilter
 from tests.clustering.lockstep import lockstep_sir, run_pusher
@@ -90,3 +93,25 @@ async def test_a_pusher_leaves_a_cube_by_a_wall_to_the_robot_at_it(
         assert math.dist((x, y), cube) < 0.01
     else:
         assert math.dist((x, y), cube) > 0.2
+
+
+async def test_a_communicator_turns_to_the_robot_the_camera_sees_aside(
+    world_factory: Callable[..., Awaitable[RunningWorld]], robot_factory: RobotFactory
+) -> None:
+    """Robot 2 stands 0.2 m off, 25 degrees to the left, where the front PSD misses it:
+    the Communicator turns to the body in view and measures the range to it."""
+    ahead = 0.2
+    other = (0.6 + ahead * math.cos(math.radians(25)), 1.0 + ahead * math.sin(math.radians(25)))
+    _, devices, sir, sir_task = await lockstep_sir(
+        world_factory, robot_factory, (), (0.6, 1.0, 0.0), others=(other,)
+    )
+    try:
+        talk = Communicator(
+            devices, sir, ClusterPoint(), Status(1, "local"), HelloInbox(devices.radio), Rule.DENSER
+        )
+        assert sir.psd is not None and sir.psd.front > 0.5  # the front PSD misses it
+        range_m, seen = await talk._face_body(await talk._robots_in_view(), 0.92)
+        assert abs(range_m - ahead) < 0.02
+        assert robot_ahead(seen, range_m)
+    finally:
+        sir_task.cancel()
