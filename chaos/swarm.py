@@ -149,19 +149,18 @@ class Swarm:
 
     async def start_robot(self, rid: int) -> None:
         prefix: list[str] = []
-        listen = "tcp/127.0.0.1:0"
         if self.topology is not None:
             await asyncio.to_thread(self.topology.add_host, rid)
-            prefix, listen = self.topology.exec_prefix(rid), f"tcp/{self.topology.host_ip(rid)}:0"
-        args = [
+            prefix = self.topology.exec_prefix(rid)
+        args = [  # a client of the router, which routes its radio (docs/protocol.md, "Network")
             "--id",
             str(rid),
             "--world",
             self.launcher.world_name,
             "--connect",
             self.router_endpoint,
-            "--listen",
-            listen,
+            "--mode",
+            "client",
             *self.robot_args,
         ]
         await self.launcher.spawn(robot_name(rid), "clustering.main", args, prefix)

@@ -14,11 +14,11 @@
 #   SWARM_ADMIN_TOKEN  the world's admin credential (default swarm-demo; set your own)
 #   SWARM_STRATEGY     the robots' strategy (default implicit), SWARM_SEED the world's seed
 #
-# Network: peer mode, explicit TCP endpoints, multicast scouting off (world/net.py). Every
-# process connects to the router, which outlives the world: robot-to-robot radio and
-# liveliness go on while the world is down, and robots started meanwhile still find each
-# other. Robots and the world also listen, so that the peers they learn of through the
-# router connect to them directly and the radio and sensor traffic skip the router hop.
+# Network: explicit TCP endpoints, multicast scouting off (world/net.py). Every process
+# connects to the router, which outlives the world: robot-to-robot radio and liveliness go
+# on while the world is down, and robots started meanwhile still find each other. Robots
+# are Zenoh clients of the router, which routes their radio and sensor traffic
+# (docs/protocol.md, "Network", says why); the world is a peer and also listens.
 
 x-swarm: &swarm
   image: swarm-clustering:latest
@@ -70,7 +70,7 @@ services:
       - --strategy=${SWARM_STRATEGY:-implicit}
       - --autostart
       - --connect=tcp/router:7447
-      - --listen=tcp/0.0.0.0:7447
+      - --mode=client
       - --connect-timeout=120
 
   progress:

@@ -29,7 +29,8 @@ class NetOptions:
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     config_file: str | None = None
-    mode: str = "peer"
+    mode: str | None = "peer"
+    """None: the mode of `config_file` (Zenoh's default, peer, if it names none)."""
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -64,8 +65,8 @@ def add_arguments(
     g.add_argument(
         "--mode",
         choices=("peer", "client", "router"),
-        default="peer",
-        help="Zenoh session mode (default: peer)",
+        default=None,
+        help="Zenoh session mode (default: peer, or the mode of the --zenoh-config file)",
     )
     parser.set_defaults(_listen_default=listen_default, _connect_default=connect_default)
 
@@ -79,7 +80,8 @@ def options_from_args(args: Any) -> NetOptions:
     )
     if args.zenoh_config and not args.connect:
         connect = ()
-    return NetOptions(connect=connect, listen=listen, config_file=args.zenoh_config, mode=args.mode)
+    mode = args.mode or (None if args.zenoh_config else "peer")
+    return NetOptions(connect=connect, listen=listen, config_file=args.zenoh_config, mode=mode)
 
 
 def make_config(opts: NetOptions) -> zenoh.Config:
@@ -93,7 +95,8 @@ def make_config(opts: NetOptions) -> zenoh.Config:
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
         conf.insert_json5("transport/link/tx/keep_alive", "4")
-    conf.insert_json5("mode", json.dumps(opts.mode))
+    if opts.mode is not None:
+        conf.insert_json5("mode", json.dumps(opts.mode))
     if opts.connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(opts.connect)))
     listen = list(opts.listen) or (

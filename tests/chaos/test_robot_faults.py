@@ -85,9 +85,7 @@ async def test_a_robot_added_mid_run_joins_and_takes_part() -> None:
 
 
 async def test_a_hung_robot_is_skipped_then_rejoins() -> None:
-    # 2 s: 1 s past the straggler timeout and 1 s short of the 3 s Zenoh lease.  With the
-    # tool's default of 2.5 s, a clean-clone CI beside three 6-robot runs saw the lease
-    # expire (0.5 s of margin), and the robot did not come back within 45 s.
+    # 2 s: 1 s past the straggler timeout and 1 s short of the 3 s Zenoh lease.
     rep = await run(small_config([FaultSpec(schedule.HANG_ROBOT, 5.0, robot=2, duration=2.0)]))
     show(rep)
     (hang,) = rep["faults"]
@@ -96,5 +94,18 @@ async def test_a_hung_robot_is_skipped_then_rejoins() -> None:
     assert 0.9 <= hang["detected_after_s"] < 2.5, "after the 1 s straggler timeout"
     assert hang["detail"]["sim_s_advanced_while_hung"] > 0, "the world kept advancing"
     assert hang["detail"]["rejoined_as"] in ("straggler_rejoined", "robot_reclaimed")
+    assert rep["robots_alive_end"] == 2
+    invariants_held(rep)
+
+
+async def test_a_robot_hung_past_the_lease_loses_its_body_then_reclaims_it() -> None:
+    """3.6 s, past the 3 s lease: the world sees the token go and the body go inert, and
+    the robot must reclaim it when it runs again.  As a listening Zenoh peer, a robot failed
+    to in 3 of 20 such runs (docs/protocol.md, "Network"); as a client, never in 20."""
+    rep = await run(small_config([FaultSpec(schedule.HANG_ROBOT, 5.0, robot=2, duration=3.6)]))
+    show(rep)
+    (hang,) = rep["faults"]
+    assert hang["ok"], hang
+    assert hang["detail"]["rejoined_as"] in ("robot_reclaimed", "robot_revived"), hang
     assert rep["robots_alive_end"] == 2
     invariants_held(rep)
