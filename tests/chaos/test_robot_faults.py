@@ -24,7 +24,7 @@ JOIN_LIMIT_S = 6.0
 CLUSTER_LIMIT_S = 1500.0
 """Simulated seconds for the survivors to finish.  Seeded chaos runs repeat exactly (the
 harness holds the lockstep clock at each fault), so this is a margin for code changes, not
-for luck: the kill-half run clusters at 564 s and the world-kill run at 213 s."""
+for luck: the kill-half run clusters at 313 s and the world-kill run at 169 s (session 8)."""
 PATIENT_S = 15.0
 """Straggler timeout of the clustering runs, as swarm-demo's: a robot merely slow on a
 loaded machine is waited for, so the run depends less on load (a dead one goes with its
