@@ -14,12 +14,13 @@ re-bases its frame onto the winner's (framesync), and from then on both push to 
 point.  Neither waits for the other's consent, so a lost message costs a missed meeting,
 never two robots holding each other's old points.
 
-Three additions to 6.2.4 make meetings happen in a crowded arena (docs/communication.md,
+Four additions to 6.2.4 make meetings happen in a crowded arena (docs/communication.md,
 "Why meetings failed"): an exploring robot answers a call (`answer_call`) when the
 caller faces an obstacle beside it at the range it sees that obstacle, since often only
 one of two robots notices a meeting; the camera check keeps robots facing walls from
-calling or answering; and replies are counted only if they fit, since a third robot near
-by may meet one of the two at the same time.  An answer comes a couple of seconds after
+calling or answering; a robot that the PSDs missed but the camera sees is turned to
+(`_face_body`); and replies are counted only if they fit, since a third robot near by
+may meet one of the two at the same time.  An answer comes a couple of seconds after
 the call, so a caller listens WINDOW_S, and measures its range again if the partner
 stopped after it measured: the loser needs a range to where the winner's Hello says it is.
 """

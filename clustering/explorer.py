@@ -1,10 +1,11 @@
 """Explorer (thesis 6.2.5): drive straight, turn away from obstacles and from the own cluster.
 
 It returns when a cube is seen (outside the own cluster), when the wheels stall, or when
-another robot is probably met (it comes closer, or it calls this one on the radio).  Turning away from an obstacle goes on until every PSD is
-free; a trapped robot slowly lowers the obstacle threshold.  The own cluster point is
-avoided, except after the cycles c-o-c, c-s-o-c, c-o-s-c or c-s-o-s-c (c: cluster-point
-avoidance, o: obstacle avoidance, s: straight driving), which allow crossing it.
+another robot is probably met (it comes closer, or it calls this one on the radio).
+Turning away from an obstacle goes on until every PSD is free; a trapped robot slowly
+lowers the obstacle threshold.  The own cluster point is avoided, except after the cycles
+c-o-c, c-s-o-c, c-o-s-c or c-s-o-s-c (c: cluster-point avoidance, o: obstacle avoidance,
+s: straight driving), which allow crossing it.
 """
 
 from __future__ import annotations
