@@ -1,12 +1,12 @@
 """Strategies `local` (thesis case 2, 4.6, 6.2.4) and `age` (Iske and Rueckert 2001).
 
-The implicit strategy plus the Communicator: meeting a robot while exploring (a collision,
-6.2.4, an obstacle coming closer, clustering.closing, or a call from the robot beside,
-clustering.communicator) leads to communicating, then to avoiding.  The priority
-avoidance > pushing > communication > exploration (6.1) holds: a push is never broken off to talk,
-and a collision while pushing is avoided as before.  `local` lets the denser cluster point
-win a meeting, `age` the older one.  Robots may start anywhere: the meeting itself
-synchronises their frames (clustering.framesync).
+The implicit strategy plus the Communicator: meeting a robot while exploring (a
+collision, 6.2.4, an obstacle coming closer, clustering.closing, or a call from the
+robot beside, clustering.communicator) leads to communicating, then to avoiding.  The
+priority avoidance > pushing > communication > exploration (6.1) holds: a push is never
+broken off to talk, and a collision while pushing is avoided as before.  `local` lets the
+denser cluster point win a meeting, `age` the older one.  Robots may start anywhere: the
+meeting itself synchronises their frames (clustering.framesync).
 """
 
 from __future__ import annotations
