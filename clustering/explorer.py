@@ -103,8 +103,9 @@ class Explorer(Behavior):
                 self.trace.append("s")
             if min(sir.psd.front, sir.psd.left, sir.psd.right) < self.threshold:
                 self._note("o")
-                if await self._turn_until_free() is motion.Outcome.STALLED:
-                    return Result.STALLED
+                ended = await self._turn_until_free()
+                if ended is not None:
+                    return ended
             elif self._heading_into_cluster():
                 self._note("c")
                 away = 1.0 if pose.bearing_deg(0.0, 0.0) < 0 else -1.0
@@ -121,21 +122,27 @@ class Explorer(Behavior):
         pose = self.sir.pose
         return pose.distance(0.0, 0.0) < AVOID_CLUSTER_M and abs(pose.bearing_deg(0.0, 0.0)) < 60
 
-    async def _turn_until_free(self) -> motion.Outcome:
-        """Turn away until every PSD reads beyond the threshold, lowering it when trapped."""
+    async def _turn_until_free(self) -> Result | None:
+        """Turn away until every PSD reads beyond the threshold, lowering it when trapped;
+        None when free, else why the Explorer ends (a stall, or a robot calling).
+
+        A robot that met another turns away from it here; a call from that robot comes
+        while it turns, and once it has turned, the caller is out of its PSDs' view."""
         d, sir = self.d, self.sir
         assert sir.psd is not None
         side = 1.0 if sir.psd.right < sir.psd.left else -1.0
         turned = 0.0
         while True:
-            out = await motion.turn(d, sir, side * TURN_STEP_DEG)
-            if out is motion.Outcome.STALLED:
-                return out
+            if await motion.turn(d, sir, side * TURN_STEP_DEG) is motion.Outcome.STALLED:
+                return Result.STALLED
+            if self.called is not None and await self.called(d, sir):
+                await d.drive.stop()
+                return Result.ROBOT_FOUND
             turned += TURN_STEP_DEG
             assert sir.psd is not None
             if min(sir.psd.front, sir.psd.left, sir.psd.right) >= self.threshold:
                 self.threshold = OBSTACLE_M
-                return motion.Outcome.DONE
+                return None
             if turned >= 360.0:
                 self.threshold = max(MIN_OBSTACLE_M, self.threshold * THRESHOLD_DECAY)
                 turned = 0.0

@@ -10,11 +10,12 @@ import pytest
 from clustering.behavior import Behavior, Result, Status
 from clustering.cluster import ClusterPoint, angle_at_cube_deg
 from clustering.commander import Commander
-from clustering.explorer import crossing_cycle
+from clustering.explorer import TURN_STEP_DEG, Explorer, crossing_cycle
 from clustering.implicit import transition
 from clustering.pusher import Pusher
 from clustering.sir import SIR, Pose2
 from clustering.vision import default_tables
+from tests.clustering.lockstep import lockstep_sir
 from tests.helpers import RunningWorld
 from world.model import NoiseModel, Pose, Scenario
 
@@ -163,3 +164,37 @@ async def test_a_cube_looked_for_again_is_not_taken_for_another_far_off(  # type
     assert abs(sir.pose.theta_deg) < 1.0  # turned back to where it looked first
     seen = await pusher._relocate(sir.pose.to_global(1.0, 0.0))
     assert seen is not None and seen.distance == pytest.approx(1.0, abs=0.05)
+
+
+async def test_an_explorer_turning_away_from_a_robot_answers_its_call(
+    world_factory, robot_factory
+) -> None:  # type: ignore[no-untyped-def]
+    """A robot that met another turns away from it step by step; the other's call comes
+    while it turns, so the Explorer asks after each step (strategies local and age), not
+    only once it has turned and the caller is out of its PSDs' view."""
+    _, devices, sir, sir_task = await lockstep_sir(
+        world_factory,
+        robot_factory,
+        (),
+        (1.0, 1.87, 90.0),  # 7 cm below the top wall
+    )
+    headings: list[float] = []
+
+    async def called(d: object, s: SIR) -> bool:
+        headings.append(s.pose.theta_deg)
+        return len(headings) == 2  # the call comes after the first check
+
+    try:
+        explorer = Explorer(
+            devices,
+            sir,
+            ClusterPoint(),
+            Status(1, "local"),
+            np.random.default_rng(1),
+            called=called,
+        )
+        assert await explorer.run() is Result.ROBOT_FOUND
+        turned = abs((headings[1] - headings[0] + 180.0) % 360.0 - 180.0)
+        assert len(headings) == 2 and abs(turned - TURN_STEP_DEG) < 5.0  # one step in
+    finally:
+        sir_task.cancel()
