@@ -89,8 +89,12 @@ class SharedFrameClusterPoint(ClusterPoint):
     """A cluster point that also knows where the own frame's origin is in the common frame.
 
     `ClusterPoint.adopt` moves the origin by (gx, gy) and keeps the heading, so the
-    origin's common-frame position is the sum of the adoptions; corrections (`move`) do
-    not count."""
+    origin's common-frame position is the sum of the adoptions.  Corrections
+    (`ClusterPoint.move`) do not count: they re-base the frame and keep the point's place
+    in the common frame.  Moving that place too would take the robot's point away from
+    the announced one, and once more than SAME_M apart, the next behaviour would adopt the
+    announced point again and undo the correction: a point announced at a wall then kept
+    every robot pushing its cubes into that wall."""
 
     origin: tuple[float, float]
 
@@ -110,16 +114,6 @@ class SharedFrameClusterPoint(ClusterPoint):
     ) -> None:
         await super().adopt(d, sir, gx, gy, density_value, founded_at, radius)
         self.origin = (self.origin[0] + gx, self.origin[1] + gy)
-
-    async def move(self, d: Devices, sir: SIR, gx: float, gy: float) -> tuple[float, float]:
-        """A correction, not a new cluster: the centre of density (6.2.2) or a wall in view
-        says this robot's dead reckoning has drifted, so the frame moves and the point's
-        place in the common frame stays.  Moving that place too would take the robot's
-        point away from the announced one, and once more than SAME_M apart, the next
-        behaviour would adopt the announced point again and undo the correction: a point
-        announced at a wall then kept every robot pushing its cubes into that wall."""
-        await ClusterPoint.adopt(self, d, sir, gx, gy, self.density, self.adopted_at)
-        return gx, gy
 
     def point(self) -> Point | None:
         if not self.known:

@@ -62,14 +62,18 @@ class ClusterPoint:
         founded_at: float,
         radius: float | None = None,
     ) -> None:
-        """Make global point (gx, gy) the new origin; the heading of the frame is kept."""
+        """Make global point (gx, gy) the new origin of a new cluster point."""
+        await self._rebase(d, sir, gx, gy)
+        self.known, self.density, self.adopted_at = True, density_value, founded_at
+        if radius is not None:
+            self.measured(radius)
+
+    async def _rebase(self, d: Devices, sir: SIR, gx: float, gy: float) -> None:
+        """Make global point (gx, gy) the origin of the frame; its heading is kept."""
         state = await d.drive.state()
         await d.drive.set_position(state.x - gx, state.y - gy, state.theta_deg)
         await sir.poll()
         sir.cube = None
-        self.known, self.density, self.adopted_at = True, density_value, founded_at
-        if radius is not None:
-            self.measured(radius)
         d.telemetry.set_cluster_point((0.0, 0.0))  # the origin of the re-based frame
 
     def measured(self, spread: float) -> None:
@@ -81,8 +85,11 @@ class ClusterPoint:
         return await self.move(d, sir, gx * ADJUST_GAIN, gy * ADJUST_GAIN)
 
     async def move(self, d: Devices, sir: SIR, gx: float, gy: float) -> tuple[float, float]:
-        """Move the origin to global point (gx, gy), keeping density and age; returns (gx, gy)."""
-        await self.adopt(d, sir, gx, gy, self.density, self.adopted_at)
+        """Correct the origin to global point (gx, gy), keeping density and age; returns
+        (gx, gy).  A correction (the centre of density, 6.2.2, or a wall in view) says the
+        dead reckoning drifted, not that the cluster moved, so it is no adoption."""
+        await self._rebase(d, sir, gx, gy)
+        self.known = True
         return gx, gy
 
     async def keep_off_walls(

@@ -40,8 +40,8 @@ from clustering.framesync import (
     Sighting,
     circular_mean_deg,
     facing_each_other,
+    facing_offset_deg,
     into_partner_frame,
-    wrap_deg,
 )
 from clustering.hello import Hello, HelloInbox, Rule, Standing, beats, identify_partner
 from clustering.sir import SIR
@@ -235,7 +235,7 @@ def why_no_partner(replies: list[Hello], own: Sighting, range_m: float) -> str:
     why = [f"{len(latest)} replies"]
     for h in latest.values():
         if not fits(own, range_m, h):
-            off = wrap_deg(h.sighting.compass_deg - own.compass_deg - 180.0)
+            off = facing_offset_deg(own.compass_deg, h.sighting.compass_deg)
             why.append(f"robot {h.sender} {off:+.0f} deg off facing, at {h.range_m:.2f} m")
     return f"{'; '.join(why)} (our range {range_m:.2f} m)"
 
@@ -265,7 +265,7 @@ def answers(call: Hello, compass_deg: float, bearing_deg: float, range_m: float)
     from the opposite direction (its own compass heading) at about the same range."""
     towards_caller = compass_deg + bearing_deg
     return (
-        abs(wrap_deg(towards_caller - call.sighting.compass_deg - 180.0)) <= ANSWER_DEG
+        abs(facing_offset_deg(towards_caller, call.sighting.compass_deg)) <= ANSWER_DEG
         and abs(call.range_m - range_m) <= ANSWER_RANGE_M
     )
 

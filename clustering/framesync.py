@@ -98,4 +98,9 @@ def facing_each_other(
     own_compass_deg: float, partner_compass_deg: float, tolerance_deg: float
 ) -> bool:
     """Two robots that have both turned to face the other head in opposite directions."""
-    return abs(wrap_deg(partner_compass_deg - own_compass_deg - 180.0)) <= tolerance_deg
+    return abs(facing_offset_deg(own_compass_deg, partner_compass_deg)) <= tolerance_deg
+
+
+def facing_offset_deg(own_compass_deg: float, partner_compass_deg: float) -> float:
+    """How far two compass headings are from opposite, in (-180, 180] degrees."""
+    return wrap_deg(partner_compass_deg - own_compass_deg - 180.0)
