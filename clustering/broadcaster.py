@@ -25,10 +25,9 @@ from typing import Any
 
 from clustering import implicit
 from clustering.behavior import Behavior, Result, Status
-from clustering.cluster import MIN_RADIUS_M, ClusterPoint
+from clustering.cluster import ADOPT_MARGIN, MIN_RADIUS_M, ClusterPoint
 from clustering.commander import Commander
 from clustering.election import Election
-from clustering.pusher import ADOPT_MARGIN
 from clustering.sir import SIR
 from robotics.runtime import Devices
 from world.errors import PayloadError

@@ -30,6 +30,8 @@ OFF_WALL_M = 0.35
 """Least distance of the cluster point from a wall seen near it.  Cubes pushed to a point
 nearer a wall gather with too little room behind them for the go-round of 6.2.3, and a
 cluster point drifted (dead reckoning) behind a wall has every cube pushed into it."""
+ADOPT_MARGIN = 1.1
+"""A spot must be this much denser than the own cluster to be adopted (no dithering)."""
 
 
 @dataclass
@@ -51,6 +53,13 @@ class ClusterPoint:
         widens the measured extent whenever it is in view.  Rim cubes get pushed too; such a
         push ends at once, blocked by the cluster (`Pusher`), and compacts it."""
         return self.known and math.hypot(x, y) < self.radius - HALF_CUBE_M
+
+    def takes(self, value: float) -> bool:
+        """Does a spot measured at density `value` replace this point (6.2.3 step 3)?
+        Case 0 pushes to the largest known cluster (thesis 2.5, 6.2.2)."""
+        if value <= 0.0:
+            return False
+        return not self.known or value > self.density * ADOPT_MARGIN
 
     async def adopt(
         self,

@@ -4,7 +4,8 @@ Steps, as numbered in the thesis:
 1. the cube's distance comes from SIR's sighting;
 2. move to a fixed distance from the cube;
 3. estimate the density there, and if this spot is denser than the own cluster point,
-   adopt it as the new cluster point and abort the approach;
+   adopt it as the new cluster point and abort the approach (`ClusterPoint.takes`; the
+   age rule keeps its first point instead);
 4. if the angle between the lines robot-cube and cube-cluster point is below 60 degrees,
    go straight for the cube and push;
 5. otherwise move closer, to about one robot length;
@@ -57,8 +58,6 @@ CLUSTER_BLOCKS_M = 0.45
 """Stalled this close to the cluster point: the cluster's cubes are too many to push on."""
 CONTACT_M = 0.06 + 0.025 + 0.005
 """Robot radius plus half a cube: the centre distance at which the robot touches the cube."""
-ADOPT_MARGIN = 1.1
-"""A spot must be this much denser than the own cluster to be adopted (no dithering)."""
 POSSESSION_PSD_M = 0.18
 POSSESSION_SIGHT_M = 0.16
 LOST_CHECKS = 3
@@ -115,7 +114,7 @@ class Pusher(Behavior):
             scan.density,
             self.cluster.density,
         )
-        if self._denser(scan.density):
+        if self.cluster.takes(scan.density):
             gx, gy = scan.centre or (cube.x, cube.y)
             await self.cluster.adopt(
                 self.d, self.sir, gx, gy, scan.density, self.d.timer.now(), scan.spread
@@ -143,11 +142,6 @@ class Pusher(Behavior):
             if outcome is not None:
                 return outcome
         return await self._push(cube)  # step 9
-
-    def _denser(self, value: float) -> bool:
-        if value <= 0.0:
-            return False
-        return not self.cluster.known or value > self.cluster.density * ADOPT_MARGIN
 
     async def _face(self, x: float, y: float) -> motion.Outcome:
         return await motion.turn(self.d, self.sir, self.sir.pose.bearing_deg(x, y))

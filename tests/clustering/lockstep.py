@@ -53,11 +53,13 @@ async def run_pusher(
     sir_task: asyncio.Task[None],
     start: tuple[float, float, float],
     point: tuple[float, float],
+    cluster_type: type[ClusterPoint] = ClusterPoint,
+    density: float = 10.0,
 ) -> Result:
     """One Pusher run on the cube robot 1 sees from `start`, pushing to a cluster point at
     `point` in the arena (`cluster_at`); SIR's task is cancelled after."""
     try:
-        cluster = await cluster_at(devices, sir, start, point)
+        cluster = await cluster_at(devices, sir, start, point, cluster_type, density)
         assert await sir.look() is not None
         status = Status(devices.robot_id, "implicit")
         return await Pusher(devices, sir, cluster, status, np.random.default_rng(1)).run()
@@ -66,13 +68,18 @@ async def run_pusher(
 
 
 async def cluster_at(
-    devices: Devices, sir: SIR, start: tuple[float, float, float], point: tuple[float, float]
+    devices: Devices,
+    sir: SIR,
+    start: tuple[float, float, float],
+    point: tuple[float, float],
+    cluster_type: type[ClusterPoint] = ClusterPoint,
+    density: float = 10.0,
 ) -> ClusterPoint:
     """A cluster point at `point` in the arena, for a robot that has not moved from `start`
-    (x, y, degrees); dense enough that the scans of a test do not replace it."""
+    (x, y, degrees); by default dense enough that the scans of a test do not replace it."""
     here = sir.pose
     turn = math.radians(here.theta_deg - start[2])
     gx, gy = rotated((point[0] - start[0], point[1] - start[1]), turn, (here.x, here.y))
-    cluster = ClusterPoint()
-    await cluster.adopt(devices, sir, gx, gy, 10.0, founded_at=devices.timer.now())
+    cluster = cluster_type()
+    await cluster.adopt(devices, sir, gx, gy, density, founded_at=devices.timer.now())
     return cluster

@@ -12,10 +12,11 @@ from clustering.cluster import ClusterPoint, angle_at_cube_deg
 from clustering.commander import Commander
 from clustering.explorer import TURN_STEP_DEG, Explorer, crossing_cycle
 from clustering.implicit import transition
+from clustering.local import FirstClusterPoint
 from clustering.pusher import Pusher
 from clustering.sir import SIR, Pose2
 from clustering.vision import default_tables
-from tests.clustering.lockstep import lockstep_sir
+from tests.clustering.lockstep import lockstep_sir, run_pusher
 from tests.helpers import RunningWorld
 from world.model import NoiseModel, Pose, Scenario
 
@@ -146,6 +147,19 @@ async def test_adopting_a_cluster_point_rebases_the_frame(world_factory, robot_f
     assert math.hypot(pose.x + local[0], pose.y + local[1]) == pytest.approx(0.0, abs=1e-6)
     await cluster.shift(devices, sir, 0.2, 0.0)
     assert sir.pose.x == pytest.approx(pose.x - 0.1, abs=1e-6)  # half-way to the centre of density
+
+
+@pytest.mark.parametrize("cluster_type, adopts", [(ClusterPoint, True), (FirstClusterPoint, False)])
+async def test_a_denser_spot_replaces_the_point_in_case_0_but_not_under_the_age_rule(  # type: ignore[no-untyped-def]
+    world_factory, robot_factory, cluster_type: type[ClusterPoint], adopts: bool
+) -> None:
+    """6.2.3 step 3: a Pusher that measures nine cubes where its point held one takes the
+    spot (case 0, `local`); under the age rule it keeps its first point and pushes."""
+    group = tuple(Pose(1.2 + 0.06 * i, 1.0 + 0.06 * j, 0.0) for i in range(3) for j in (-1, 0, 1))
+    start = (0.6, 1.0, 0.0)
+    _, devices, sir, sir_task = await lockstep_sir(world_factory, robot_factory, group, start)
+    result = await run_pusher(devices, sir, sir_task, start, (0.5, 0.4), cluster_type, 1e-3)
+    assert (result is Result.NEW_CLUSTER) is adopts
 
 
 async def test_a_cube_looked_for_again_is_not_taken_for_another_far_off(  # type: ignore[no-untyped-def]

@@ -2,9 +2,9 @@
 
 One seeded lockstep run per strategy must end in one cluster; a second run does so with
 30 % radio loss and a 0.5 m radio range, which the issue asks every strategy to survive,
-for `broadcast` and `local` (`age` talks exactly as `local` does; the CI time budget).  Broadcasting robots always talk; whether two robots of `local` or `age` meet
-on this small arena depends on the seed and on the shared behaviours, so the meeting
-itself is tested on its own (test_meeting.py).  Radio messages may arrive one lockstep tick early or
+for every strategy.  Broadcasting robots always talk; whether two robots of `local` or
+`age` meet on this small arena depends on the seed and on the shared behaviours, so the
+meeting itself is tested on its own (test_meeting.py).  Radio messages may arrive one lockstep tick early or
 late depending on the machine, so unlike `implicit` these runs are not checked for exact
 repetition (docs/communication.md); the seeds were picked because they cluster.
 """
@@ -43,7 +43,7 @@ def test_each_strategy_clusters_the_small_arena(tmp_path: Path, strategy: str) -
 
 @pytest.mark.slow
 @pytest.mark.timeout(1000)
-@pytest.mark.parametrize("strategy", ["broadcast", "local"])
+@pytest.mark.parametrize("strategy", sorted(RUNS))
 def test_each_strategy_clusters_with_a_lossy_short_range_radio(
     tmp_path: Path, strategy: str
 ) -> None:
