@@ -20,6 +20,7 @@ from collections import Counter
 from typing import Any
 
 from clustering.demo import WALL_BAND_CUBES
+from viewer.errors import RecordingError
 from viewer.frames import own_to_arena
 from viewer.recording import Recording, latest
 
@@ -101,7 +102,10 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("recording", help="an MCAP file written by swarm-demo --record")
     args = p.parse_args()
-    rec = Recording.load(args.recording)
+    try:
+        rec = Recording.load(args.recording)
+    except RecordingError as exc:
+        p.exit(1, f"{p.prog}: {exc}\n")
     found = entries(rec)
     print(f"{'t':>8} {'cube':>4} {'robot':>5} {'at m':>5}  behaviour      stays  its cluster point")
     for e in found:

@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import importlib.util
 import json
 import socket
 import time
 import uuid
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -25,6 +28,18 @@ from world.model import NoiseModel, Scenario
 from world.protocol import Keys, dumps
 from world.server import WorldConfig, WorldServer
 from world.sim import Simulation
+
+BENCHMARKS = Path(__file__).parent.parent / "benchmarks"
+
+
+def benchmark_script(name: str) -> ModuleType:
+    """A script of `benchmarks/` (not a package) loaded as a module, to test its parts."""
+    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
 
 WAIT_S = 20.0
 """Upper bound of any wait on the world: generous, since only a failure ever reaches it."""
