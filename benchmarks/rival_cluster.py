@@ -1,0 +1,128 @@
+"""Can a Pusher take cubes off a rival cluster?  A lockstep probe on a recorded ending.
+
+Runs that end with two clusters (`benchmarks/cluster_points.py` shows every robot's point
+at the larger one, long before the end) leave the smaller one whole.  This probe takes
+the final cubes of such a run (`swarm-demo --record`), puts the cluster point at the
+largest cluster (dense enough that step 3 of 6.2.3 never replaces it), and runs one
+Pusher in a noiseless lockstep world from each of `--directions` starts 0.6 m round every
+other cluster of at least MIN_CUBES cubes, facing it.  Each line gives the Pusher's result
+and how many of the rival's cubes it moved, and by how much nearer the cluster point.
+
+    python benchmarks/rival_cluster.py run.mcap [--directions 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from clustering.behavior import Status  # noqa: E402
+from clustering.pusher import Pusher  # noqa: E402
+from clustering.sir import SIR  # noqa: E402
+from clustering.vision import default_tables  # noqa: E402
+from tests.clustering.lockstep import cluster_at  # noqa: E402
+from tests.helpers import free_port, start_world  # noqa: E402
+from tests.robotics.support import running_robot  # noqa: E402
+from viewer.errors import RecordingError  # noqa: E402
+from viewer.recording import Recording  # noqa: E402
+from world.metrics import clusters, link_distance_for  # noqa: E402
+from world.model import NoiseModel, Pose, Scenario  # noqa: E402
+
+MIN_CUBES = 3
+START_M = 0.6
+"""Starts this far from the rival's centre: the Pusher approaches from the camera's range."""
+MARGIN_M = 0.12
+"""Starts nearer a wall than this are left out: no robot fits there."""
+
+
+async def probe(
+    scenario: Scenario, rival: npt.NDArray[np.bool_], point: tuple[float, float], angle: float
+) -> str:
+    """One Pusher run from the start at `angle` round the rival; a line of results."""
+    xy = np.array([(c.x, c.y) for c in scenario.cubes])
+    centre = xy[rival].mean(0)
+    x, y = centre + START_M * np.array([math.cos(angle), math.sin(angle)])
+    if not (MARGIN_M < x < scenario.width - MARGIN_M and MARGIN_M < y < scenario.height - MARGIN_M):
+        return f"  from ({x:.2f}, {y:.2f}): outside the arena"
+    start = (float(x), float(y), math.degrees(angle) + 180.0)
+    world = await start_world(free_port(), scenario)
+    try:
+        async with running_robot(world, 1, pose=(start[0], start[1], math.radians(start[2]))) as d:
+            sir = SIR(d, default_tables())
+            sir_task = asyncio.create_task(sir.run())
+            try:
+                await sir.poll()
+                cluster = await cluster_at(d, sir, start, point)
+                await sir.look()
+                result = await Pusher(
+                    d, sir, cluster, Status(1, "probe"), np.random.default_rng(1)
+                ).run()
+            finally:
+                sir_task.cancel()
+        after = np.array([c[:2] for c in world.sim.truth()["cubes"]])
+    finally:
+        await world.stop()
+    moved = np.linalg.norm(after - xy, axis=1) > 0.01
+    nearer = np.linalg.norm(xy - point, axis=1) - np.linalg.norm(after - point, axis=1)
+    gains = " ".join(f"{g:+.2f}" for g in nearer[rival & moved])
+    return (
+        f"  from ({x:.2f}, {y:.2f}): {result.value:<12} rival cubes moved {int((rival & moved).sum())}"
+        f" (m nearer the point: {gains or '-'}), other cubes moved {int((~rival & moved).sum())}"
+    )
+
+
+async def run(path: str, directions: int) -> None:
+    truth = Recording.load(path).final_truth
+    cubes = tuple(Pose(x, y, a) for x, y, a in truth["cubes"])
+    scenario = Scenario(
+        width=truth["arena"]["width"],
+        height=truth["arena"]["height"],
+        noise=NoiseModel.off(),
+        cubes=cubes,
+    )
+    xy = np.array([(c.x, c.y) for c in cubes])
+    labels = np.array(clusters(xy, link_distance_for(truth["cube_size"])).labels)
+    sizes = np.bincount(labels)
+    main = int(sizes.argmax())
+    point = tuple(float(v) for v in xy[labels == main].mean(0))
+    print(
+        f"cluster point at the largest cluster ({sizes[main]} cubes), ({point[0]:.2f}, {point[1]:.2f})"
+    )
+    for label, size in enumerate(sizes):
+        if label == main or size < MIN_CUBES:
+            continue
+        rival = labels == label
+        cx, cy = xy[rival].mean(0)
+        print(
+            f"rival of {size} cubes at ({cx:.2f}, {cy:.2f}), {math.dist((cx, cy), point):.2f} m off:"
+        )
+        for k in range(directions):
+            print(await probe(scenario, rival, (point[0], point[1]), 2 * math.pi * k / directions))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("recording", help="an MCAP file written by swarm-demo --record")
+    p.add_argument("--directions", type=int, default=8, help="starts round each rival")
+    args = p.parse_args()
+    if args.directions < 1:
+        p.error("--directions must be at least 1")
+    logging.getLogger("swarm.world").setLevel(logging.ERROR)  # each probe's robot leaves
+    try:
+        asyncio.run(run(args.recording, args.directions))
+    except RecordingError as exc:
+        p.exit(1, f"{p.prog}: {exc}\n")
+
+
+if __name__ == "__main__":
+    main()
