@@ -114,10 +114,14 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("recording", help="an MCAP file written by swarm-demo --record")
     p.add_argument("--directions", type=int, default=8, help="starts round each rival")
+    p.add_argument("--debug", action="store_true", help="print the robot's debug log")
     args = p.parse_args()
     if args.directions < 1:
         p.error("--directions must be at least 1")
     logging.getLogger("swarm.world").setLevel(logging.ERROR)  # each probe's robot leaves
+    if args.debug:
+        logging.basicConfig(format="    %(message)s")
+        logging.getLogger("swarm.robot").setLevel(logging.DEBUG)
     try:
         asyncio.run(run(args.recording, args.directions))
     except RecordingError as exc:
