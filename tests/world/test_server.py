@@ -314,7 +314,12 @@ async def test_pause_does_not_cut_a_lockstep_round_short(world_factory: WorldFac
         await robot.register(pose=[1.0, 1.0, 0.0])
         robot.acking = False
         server = world.server
-        await wait_until(lambda: 1 in server._expected and 1 not in server._acks)  # a round waits
+        seq = server.seq
+        # A round that began after the robot stopped acking waits for it; the ack of an
+        # earlier round may still be on its way, and would end that round (under load).
+        await wait_until(
+            lambda: server.seq > seq and 1 in server._expected and 1 not in server._acks
+        )
         t0 = world.sim.t
         await world.admin(c, "pause")
         assert await assert_steady(lambda: world.sim.t) == t0
