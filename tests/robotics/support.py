@@ -51,14 +51,21 @@ def angle_diff(a: float, b: float) -> float:
 
 
 # in-process robots -------------------------------------------------------------------------------
+GRID_TRIES = 10
+"""Sleeps `onto_the_grid` tries before it gives up: two, in a race-free world."""
+
+
 async def onto_the_grid(timer: Timer) -> None:
     """Wake on a tick of the Timer's grid with the clock current, so a sleep of s lasts s.
 
     A lockstep robot with nothing due acks None, and the world may skip up to `max_skip`
     ahead before the robot has handled that tick: a sleep computed from its stale `now()`
-    then wakes off the grid.  The first sleep makes the clock current; the second, if
-    needed, lands on the grid, since the world cannot pass a robot that is awake."""
-    for _ in range(2):
+    then wakes off the grid.  The first sleep makes the clock current; the next one lands
+    on the grid, since the world does not skip past a sleeper the robot reports with its
+    ack.  On a loaded machine that ack can go out before the sleeper is made (seen once in
+    16 runs of the behaviour tests), and the world skips again; each further try is
+    another chance, so a failure needs that race every time."""
+    for _ in range(GRID_TRIES):
         await timer.sleep(0)
         ticks = timer.now() / RESOLUTION_S
         if timer.mode != "lockstep" or abs(ticks - round(ticks)) < 1e-6:
