@@ -7,6 +7,7 @@ largest cluster (dense enough that step 3 of 6.2.3 never replaces it), and runs 
 Pusher in a noiseless lockstep world from each of `--directions` starts 0.6 m round every
 other cluster of at least MIN_CUBES cubes, facing it.  Each line gives the Pusher's result
 and how many of the rival's cubes it moved, and by how much nearer the cluster point.
+The world and robot are the tests' in-process ones (`tests/clustering/lockstep.py`).
 
     python benchmarks/rival_cluster.py run.mcap [--directions 8]
 """
@@ -26,11 +27,9 @@ import numpy.typing as npt
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from clustering.behavior import Status  # noqa: E402
-from clustering.pusher import Pusher  # noqa: E402
 from clustering.sir import SIR  # noqa: E402
 from clustering.vision import default_tables  # noqa: E402
-from tests.clustering.lockstep import cluster_at  # noqa: E402
+from tests.clustering.lockstep import run_pusher  # noqa: E402
 from tests.helpers import free_port, start_world  # noqa: E402
 from tests.robotics.support import running_robot  # noqa: E402
 from viewer.errors import RecordingError  # noqa: E402
@@ -60,15 +59,8 @@ async def probe(
         async with running_robot(world, 1, pose=(start[0], start[1], math.radians(start[2]))) as d:
             sir = SIR(d, default_tables())
             sir_task = asyncio.create_task(sir.run())
-            try:
-                await sir.poll()
-                cluster = await cluster_at(d, sir, start, point)
-                await sir.look()
-                result = await Pusher(
-                    d, sir, cluster, Status(1, "probe"), np.random.default_rng(1)
-                ).run()
-            finally:
-                sir_task.cancel()
+            await sir.poll()
+            result = await run_pusher(d, sir, sir_task, start, point)
         after = np.array([c[:2] for c in world.sim.truth()["cubes"]])
     finally:
         await world.stop()
