@@ -63,7 +63,7 @@ async def onto_the_grid(timer: Timer) -> None:
     then wakes off the grid.  The first sleep makes the clock current; the next one lands
     on the grid, since the world does not skip past a sleeper the robot reports with its
     ack.  On a loaded machine that ack can go out before the sleeper is made (seen once in
-    16 runs of the behaviour tests), and the world skips again; each further try is
+    18 runs of the behaviour tests), and the world skips again; each further try is
     another chance, so a failure needs that race every time."""
     for _ in range(GRID_TRIES):
         await timer.sleep(0)
