@@ -21,8 +21,9 @@ from typing import Any
 import zenoh
 
 from robotics.errors import IdInUse, RegistrationError, WorldUnavailable
+from world.errors import PayloadError
 from world.net import liveliness_get, query, to_loop
-from world.protocol import Keys, dumps
+from world.protocol import Keys, dumps, get_str, loads
 
 log = logging.getLogger("swarm.robot")
 REQUEST_TIMEOUT_S = 3.0
@@ -54,6 +55,8 @@ class WorldLink:
         self.session, self.keys, self.robot_id = session, keys, robot_id
         self.start_pose = start_pose
         self.secret = ""
+        self.instance = ""
+        """The run of the world this robot registered with (the reply's `instance`)."""
         self.claim = secrets.token_hex(16)
         """Sent with every registration: lets the world recognise this process asking again
         after a registration reply was lost, before it knows its secret."""
@@ -151,8 +154,16 @@ class WorldLink:
                 continue
             reply = replies[0]
             if reply.ok is not None:
-                data = json.loads(reply.ok.payload.to_bytes())
-                self.secret, self.mode = data["secret"], data["mode"]
+                try:
+                    data = loads(reply.ok.payload.to_bytes())
+                    secret = get_str(data, "secret", max_len=128)
+                    mode = get_str(data, "mode", choices=("lockstep", "realtime"))
+                    instance = get_str(data, "instance", max_len=64)
+                except PayloadError as exc:
+                    log.warning("robot %d: bad registration reply: %s", self.robot_id, exc)
+                    await asyncio.sleep(REGISTER_RETRY_S)
+                    continue
+                self.secret, self.mode, self.instance = secret, mode, instance
                 self.registered.set()
                 log.info("robot %d: registered with the world (%s clock)", self.robot_id, self.mode)
                 return

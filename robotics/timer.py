@@ -59,14 +59,15 @@ class Timer:
         self.paused = False
         self.started = asyncio.Event()
         self._clocked = asyncio.Event()
-        self._clock_outages = 0
-        """`link.outages` when the last clock message came: which world `t` is from."""
+        self._clock_instance = ""
+        """The world run the last clock message came from: which world `t` is from."""
         self._wall_at_tick = time.monotonic()
         self._sleepers: list[tuple[float, int, asyncio.Future[None]]] = []
         self._holds: list[float] = []
         self._order = itertools.count()
         self._tick = asyncio.Event()
-        self._acked_seq = -1
+        self._acked: tuple[int, str] = (-1, "")
+        """The last tick acked, as (seq, world instance): a resumed world counts seq afresh."""
         self._rejections = Rejections(log)
         self._sub: zenoh.Subscriber | None = None
 
@@ -91,13 +92,26 @@ class Timer:
     # waiting -----------------------------------------------------------------------------------
     async def sleep(self, seconds: float) -> None:
         """Wait `seconds` of simulated time, ending on the next multiple of RESOLUTION_S."""
-        while not self.started.is_set() or self._clock_outages != self.link.outages:
-            # Until a clock message of the current world has come, `now()` is not its time
-            # (0 at start, the old world's after a restart): a robot joining a world at
-            # t = 500 s would otherwise wake at once from its first sleep.
+        while not self._clock_is_current():
+            # Until a clock message of the world this robot registered with has come, `now()`
+            # is not its time (0 at start, the old world's after a restart): a robot joining a
+            # world at t = 500 s would otherwise wake at once from its first sleep.
             self._clocked.clear()
             await self._clocked.wait()
         await self.sleep_until(self.now() + max(seconds, 1e-6))
+
+    def _clock_is_current(self) -> bool:
+        """The last clock message came from the world run this robot is registered with.
+
+        Told by the world's `instance`, not by the order of events: the old world's last
+        tick can arrive after the robot has seen its token go (the token's DELETE overtook
+        it, seen in CI), and a count of outages would then take that tick's `t` as the new
+        world's."""
+        return (
+            self.link.registered.is_set()
+            and self.started.is_set()
+            and self._clock_instance == self.link.instance
+        )
 
     async def sleep_until(self, deadline: float) -> None:
         if not math.isfinite(deadline):
@@ -174,6 +188,7 @@ class Timer:
             speed = get_float(msg, "speed", lo=1e-3, hi=1e4)
             dt = get_float(msg, "dt", lo=1e-4, hi=1.0, default=0.01)
             paused = bool(msg.get("paused", False))
+            instance = get_str(msg, "instance", max_len=64)
         except (PayloadError, json.JSONDecodeError) as exc:
             self._rejections.reject("clock", str(exc))
             return
@@ -186,7 +201,7 @@ class Timer:
         self.t, self.seq, self.mode, self.speed, self.paused = t, seq, mode, speed, paused
         self.dt = dt
         self._wall_at_tick = time.monotonic()
-        self._clock_outages = self.link.outages
+        self._clock_instance = instance
         self.started.set()
         self._clocked.set()
         self._wake_due()
@@ -207,9 +222,9 @@ class Timer:
                 # until the straggler timeout.
                 await self.link.registered.wait()
             await self._settle(loop)
-            if self.seq == self._acked_seq or not self.link.registered.is_set():
+            if not self._clock_is_current() or (self.seq, self.link.instance) == self._acked:
                 continue
-            self._acked_seq = self.seq
+            self._acked = (self.seq, self.link.instance)
             self.session.put(
                 self.link.keys.ack(self.link.robot_id),
                 dumps({"secret": self.link.secret, "seq": self.seq, "next_t": self.next_needed()}),

@@ -73,6 +73,9 @@ class WorldServer:
     def __init__(self, sim: Simulation, keys: Keys, session: zenoh.Session, config: WorldConfig):
         self.sim, self.keys, self.session, self.config = sim, keys, session, config
         self.speed = config.speed
+        self.instance = secrets.token_hex(8)
+        """Names this run of the world in its clock messages and registration replies: a robot
+        tells the world it registered with from one that went away (docs/protocol.md, Clock)."""
         self.seq = 0
         self.live_tokens: set[int] = set()
         self.stragglers: set[int] = set()
@@ -332,6 +335,7 @@ class WorldServer:
             dumps(
                 {
                     "v": protocol.PROTOCOL_VERSION,
+                    "instance": self.instance,
                     "t": self.sim.t,
                     "seq": self.seq,
                     "dt": self.sim.dt,
@@ -489,6 +493,7 @@ class WorldServer:
             "ok": True,
             "id": rid,
             "secret": rec.secret,
+            "instance": self.instance,
             "t": self.sim.t,
             "dt": self.sim.dt,
             "mode": self.config.mode,

@@ -12,7 +12,7 @@ import pytest
 from robotics.timer import RESOLUTION_S, Timer
 from tests.helpers import RobotClient
 from tests.robotics.conftest import RobotFactory
-from tests.robotics.support import EMPTY, WAIT_S, onto_the_grid
+from tests.robotics.support import EMPTY, WAIT_S, onto_the_grid, poll
 from world.protocol import Keys, dumps
 
 PATIENT_S = 30.0
@@ -136,23 +136,27 @@ class FakeSession:
         self.puts.append((key, json.loads(payload)))
 
 
-def fake_timer() -> tuple[Timer, FakeSession, SimpleNamespace]:
+def fake_timer(registered: bool = True) -> tuple[Timer, FakeSession, SimpleNamespace]:
+    """A Timer whose link is registered (unless told otherwise) with world run "w1"."""
     link = SimpleNamespace(
         robot_id=9,
         keys=Keys("unit"),
         secret="s3cret",
+        instance="w1",
         registered=asyncio.Event(),
         in_flight=0,
-        outages=0,
         idle=asyncio.Event(),
     )
     link.idle.set()
+    if registered:
+        link.registered.set()
     session = FakeSession()
     return Timer(session, link), session, link  # type: ignore[arg-type]
 
 
-def tick(timer: Timer, t: float, seq: int) -> None:
-    timer._on_clock(FakeSample({"t": t, "seq": seq, "mode": "lockstep", "speed": 1.0, "dt": 0.01}))
+def tick(timer: Timer, t: float, seq: int, instance: str = "w1") -> None:
+    msg = {"instance": instance, "t": t, "seq": seq, "mode": "lockstep", "speed": 1.0, "dt": 0.01}
+    timer._on_clock(FakeSample(msg))
 
 
 async def spin() -> None:
@@ -177,7 +181,7 @@ async def test_first_sleep_counts_from_the_worlds_time_not_from_zero() -> None:
 
 
 async def test_a_tick_that_overtakes_the_registration_reply_is_still_acked() -> None:
-    timer, session, link = fake_timer()
+    timer, session, link = fake_timer(registered=False)
     task = asyncio.create_task(timer.run_lockstep())
     try:
         tick(timer, 2.0, 7)  # the world already expects us in round 7 ...
@@ -197,15 +201,58 @@ async def test_a_tick_that_overtakes_the_registration_reply_is_still_acked() -> 
 async def test_first_sleep_after_a_world_restart_counts_from_the_new_worlds_time() -> None:
     timer, _, link = fake_timer()
     tick(timer, 0.5, 40)
-    link.outages += 1  # the world went away; a resumed one is at t = 2 s already
+    link.instance = "w2"  # the world went away; a resumed one is at t = 2 s already
     sleeper = asyncio.create_task(timer.sleep(1.0))
     await spin()
-    tick(timer, 2.0, 1)
+    tick(timer, 2.0, 1, "w2")
     await spin()
     assert not sleeper.done(), "woke at once: the deadline was taken from the old world's t"
-    tick(timer, 2.5, 2)
+    tick(timer, 2.5, 2, "w2")
     await spin()
     assert not sleeper.done()
-    tick(timer, 3.0, 3)
+    tick(timer, 3.0, 3, "w2")
     await spin()
     assert sleeper.done()
+
+
+async def test_the_old_worlds_last_tick_after_its_token_went_is_not_the_new_worlds_time() -> None:
+    """Seen in CI: the old world's token DELETE overtook its last tick, so the tick came in
+    while the robot already counted the outage.  A sleep begun in the resumed world must
+    count from that world's time, not from the stale tick's."""
+    timer, _, link = fake_timer()
+    tick(timer, 0.3, 4)
+    link.registered.clear()  # the old world's token went ...
+    tick(timer, 0.35, 5)  # ... and its last tick came in after that
+    link.instance = "w2"  # registered with a world resumed at t = 1 s
+    link.registered.set()
+    sleeper = asyncio.create_task(timer.sleep(0.5))
+    await spin()
+    tick(timer, 1.06, 97, "w2")
+    await spin()
+    assert not sleeper.done(), "woke at once: the deadline was taken from the stale tick"
+    tick(timer, 1.5, 98, "w2")
+    await spin()
+    assert not sleeper.done()
+    tick(timer, 1.6, 99, "w2")
+    await spin()
+    assert sleeper.done()
+
+
+async def test_a_resumed_worlds_tick_with_an_acked_seq_is_acked_and_a_stale_one_is_not() -> None:
+    """A resumed world counts its rounds afresh, so its tick may carry the seq this robot
+    acked last in the old world: that tick is a new one (unacked, it costs a straggler
+    timeout).  A stale tick of the old world, arriving late, is not acked to anyone."""
+    timer, session, link = fake_timer()
+    task = asyncio.create_task(timer.run_lockstep())
+    try:
+        tick(timer, 0.3, 5)
+        await poll(lambda: len(session.puts) == 1)
+        link.instance = "w2"
+        tick(timer, 0.35, 6)  # the old world's, late
+        await spin()
+        tick(timer, 0.2, 5, "w2")
+        await poll(lambda: len(session.puts) == 2)
+        await spin()
+        assert [ack["seq"] for _, ack in session.puts] == [5, 5]
+    finally:
+        task.cancel()

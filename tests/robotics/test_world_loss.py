@@ -65,11 +65,14 @@ class SilentWorld:
     """A stand-in world that registers robots but leaves chosen queries unanswered, as a
     world swamped by a large swarm does: Zenoh then answers "Timeout" on its behalf."""
 
-    def __init__(self, port: int, keys: Keys, ignore_registrations: int = 0) -> None:
+    def __init__(
+        self, port: int, keys: Keys, ignore_registrations: int = 0, garble_registrations: int = 0
+    ) -> None:
         self.session = net.open_session(
             net.NetOptions(listen=(f"tcp/127.0.0.1:{port}",), connect=())
         )
         self.port, self.keys, self.ignore = port, keys, ignore_registrations
+        self.garble = garble_registrations
         self.registrations = 0
         self.requests: list[dict] = []
         self.held: list[zenoh.Query] = []
@@ -86,7 +89,10 @@ class SilentWorld:
         if self.registrations <= self.ignore:
             self.held.append(query)
             return
-        query.reply(query.key_expr, dumps({"ok": True, "secret": "s" * 32, "mode": "lockstep"}))
+        reply = {"ok": True, "secret": "s" * 32, "mode": "lockstep", "instance": "i"}
+        if self.registrations <= self.ignore + self.garble:
+            reply = {"ok": True, "secret": None, "mode": "sometimes"}
+        query.reply(query.key_expr, dumps(reply))
         query.drop()
 
     def close(self) -> None:
@@ -131,6 +137,22 @@ async def test_a_world_that_does_not_answer_in_time_is_unavailable_not_a_refusal
         assert len(claims) == 1 and len(claims.pop()) >= 16, "one claim, on every attempt"
         with pytest.raises(WorldUnavailable, match="no answer from the world"):
             await d.drive.state()
+
+
+async def test_a_garbled_registration_reply_is_asked_again_not_a_crash(silent_world) -> None:
+    world = silent_world(garble_registrations=2)
+    opts = RobotOptions(
+        robot_id=1,
+        world=world.keys.world,
+        net=net.NetOptions(connect=(f"tcp/127.0.0.1:{world.port}",)),
+        connect_timeout_s=WAIT_S,
+    )
+    async with open_devices(opts) as d:
+        async with asyncio.timeout(WAIT_S):
+            await d.link.world_up.wait()
+            await d.link.register()
+        assert world.registrations == 3
+        assert (d.link.secret, d.link.mode, d.link.instance) == ("s" * 32, "lockstep", "i")
 
 
 async def test_a_registration_repeated_after_a_lost_reply_gets_the_same_body(world) -> None:
