@@ -22,8 +22,7 @@ from typing import Any
 import numpy as np
 
 from viewer.errors import RecordingError
-from viewer.frames import own_to_arena
-from viewer.recording import Recording, latest
+from viewer.recording import Recording
 from world.metrics import clusters, link_distance_for
 
 Point = tuple[float, float]
@@ -35,10 +34,9 @@ def points(rec: Recording, t: float, truth: dict[str, Any]) -> dict[int, Point]:
     """Each live robot's cluster point in the arena, from its latest telemetry at `t`."""
     found = {}
     for robot in truth["robots"]:
-        status = latest(rec.statuses.get(robot["id"], []), t) or {}
-        point = status.get("cluster_point")
+        point = rec.cluster_point(robot, t)
         if robot["status"] == "alive" and point:
-            found[robot["id"]] = own_to_arena(robot["pose"], robot["odometry"], point)
+            found[robot["id"]] = point
     return found
 
 

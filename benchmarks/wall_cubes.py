@@ -21,7 +21,6 @@ from typing import Any
 
 from clustering.demo import WALL_BAND_CUBES
 from viewer.errors import RecordingError
-from viewer.frames import own_to_arena
 from viewer.recording import Recording, latest
 
 
@@ -53,14 +52,13 @@ def _blame(
     robots = [r for r in truth["robots"] if r["status"] == "alive"]
     near = min(robots, key=lambda r: math.hypot(r["pose"][0] - x, r["pose"][1] - y))
     status = latest(rec.statuses.get(near["id"], []), t) or {}
-    point = status.get("cluster_point")
     return {
         "t": t,
         "cube": cube,
         "robot": near["id"],
         "robot_m": math.hypot(near["pose"][0] - x, near["pose"][1] - y),
         "behavior": status.get("behavior") or "?",
-        "cluster_point": own_to_arena(near["pose"], near["odometry"], point) if point else None,
+        "cluster_point": rec.cluster_point(near, t),
     }
 
 
@@ -75,11 +73,10 @@ def behind_walls(rec: Recording) -> list[tuple[int, float, float, float]]:
     for t, truth in rec.truths:
         seen = set()
         for robot in truth["robots"]:
-            status = latest(rec.statuses.get(robot["id"], []), t) or {}
-            point = status.get("cluster_point")
+            point = rec.cluster_point(robot, t)
             if robot["status"] != "alive" or not point:
                 continue
-            x, y = own_to_arena(robot["pose"], robot["odometry"], point)
+            x, y = point
             depth = -wall_gap(truth, x, y)
             if depth > 0:
                 seen.add(robot["id"])

@@ -40,6 +40,7 @@ from mcap.writer import CompressionType, Writer
 
 from viewer import parse, scene
 from viewer.errors import RecordingError
+from viewer.frames import own_to_arena
 from world.errors import PayloadError
 from world.net import to_loop
 from world.protocol import Keys, dumps
@@ -313,6 +314,14 @@ class Recording:
 
     def robot_ids(self) -> list[int]:
         return sorted(set(self.lcds) | set(self.statuses))
+
+    def cluster_point(self, robot: dict[str, Any], t: float) -> tuple[float, float] | None:
+        """Where a robot of a truth at `t` has its cluster point, in the arena: its latest
+        telemetry gives the point in its own frame (thesis 6.1.1), the truth its pose.
+        None for a robot without a point yet."""
+        status = latest(self.statuses.get(robot["id"], []), t) or {}
+        point = status.get("cluster_point")
+        return own_to_arena(robot["pose"], robot["odometry"], point) if point else None
 
 
 def latest(series: Stamped, t: float) -> dict[str, Any] | None:
