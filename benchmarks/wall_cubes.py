@@ -4,7 +4,11 @@ A cube against a wall can never be pushed away from it again (a robot cannot get
 it), so every such event costs a run its single cluster.  This reads a recording
 (`swarm-demo --record FILE.mcap`), finds each time a cube enters the wall band of
 `clustering.demo.against_walls`, and names the nearest robot and the behaviour it was
-running then (from its telemetry).  It also lists each spell in which a robot's cluster
+running then (from its telemetry).  It then adds up every move of a cube towards the
+wall nearest it while within NEAR_WALL_M of one, by the nearest robot's behaviour, how
+that robot moved (forward, backing up, turning) and where the cube was (in front,
+behind, beside): a robot backing up is blind, as the thesis robots were, since no PSD
+looks back (thesis 2.1).  It also lists each spell in which a robot's cluster
 point lay behind a wall (dead reckoning drift: a robot pushing to such a point pushes its
 cubes into that wall).  The robots never see any of this: it is an observer's analysis of
 ground truth.
@@ -15,6 +19,7 @@ ground truth.
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 from collections import Counter
 from typing import Any
@@ -60,6 +65,51 @@ def _blame(
         "behavior": status.get("behavior") or "?",
         "cluster_point": rec.cluster_point(near, t),
     }
+
+
+NEAR_WALL_M = 0.25
+"""Moves of cubes nearer a wall than this are counted: farther out, a robot can still get
+between the cube and the wall (`clustering.walls.ROOM_M`)."""
+STILL_M = 0.002
+"""A robot that moved less than this along its heading between two truths only turned."""
+CUBE_SIDE_M = 0.03
+"""A cube less than this ahead of or behind the robot's centre is beside it."""
+
+
+def _robot_frame(pose: list[float], x: float, y: float) -> tuple[float, float]:
+    """(ahead, left) of a point as seen from a pose."""
+    dx, dy = x - pose[0], y - pose[1]
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def _motion(step: float) -> str:
+    return "forward" if step > STILL_M else "backing" if step < -STILL_M else "turning"
+
+
+def _side(ahead: float) -> str:
+    return "in front" if ahead > CUBE_SIDE_M else "behind" if ahead < -CUBE_SIDE_M else "beside"
+
+
+def moves_to_walls(rec: Recording) -> dict[tuple[str, str, str], float]:
+    """Metres that cubes near a wall moved towards it, by (behaviour, motion, cube's side)
+    of the robot nearest the cube before the move."""
+    moved: dict[tuple[str, str, str], float] = {}
+    for (_, before), (t, after) in itertools.pairwise(rec.truths):
+        now = {r["id"]: r for r in after["robots"]}
+        robots = [(r, now[r["id"]]) for r in before["robots"] if r["id"] in now]
+        for c0, c1 in zip(before["cubes"], after["cubes"], strict=False):
+            g0, g1 = wall_gap(before, c0[0], c0[1]), wall_gap(after, c1[0], c1[1])
+            if g1 >= NEAR_WALL_M or g0 - g1 <= 1e-4 or not robots:
+                continue
+            r0, r1 = min(robots, key=lambda rr: math.dist(rr[0]["pose"][:2], c0[:2]))
+            step, _ = _robot_frame(r0["pose"], *r1["pose"][:2])
+            ahead, _ = _robot_frame(r0["pose"], c0[0], c0[1])
+            motion, side = _motion(step), _side(ahead)
+            status = latest(rec.statuses.get(r1["id"], []), t) or {}
+            key = (status.get("behavior") or "?", motion, side)
+            moved[key] = moved.get(key, 0.0) + g0 - g1
+    return moved
 
 
 MERGE_S = 10.0
@@ -118,6 +168,13 @@ def main() -> None:
     )
     for behavior, n in stays.most_common():
         print(f"  {behavior:<14} {n}")
+    moved = moves_to_walls(rec)
+    print(
+        f"\nmetres that cubes within {NEAR_WALL_M} m of a wall moved towards it, "
+        "by the nearest robot's behaviour, motion and side of the cube:"
+    )
+    for (behavior, motion, side), metres in sorted(moved.items(), key=lambda kv: -kv[1]):
+        print(f"  {metres:6.3f}  {behavior:<14} {motion:<8} cube {side}")
     spells = behind_walls(rec)
     print(f"\n{len(spells)} spells of a cluster point behind a wall:")
     for rid, start, end, deepest in spells:
