@@ -60,6 +60,9 @@ async def probe(
             sir = SIR(d, default_tables())
             sir_task = asyncio.create_task(sir.run())
             await sir.poll()
+            if await sir.look() is None:
+                sir_task.cancel()
+                return f"  from ({x:.2f}, {y:.2f}): no cube in view"
             result = await run_pusher(d, sir, sir_task, start, point)
         after = np.array([c[:2] for c in world.sim.truth()["cubes"]])
     finally:

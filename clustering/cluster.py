@@ -82,7 +82,7 @@ class ClusterPoint:
         state = await d.drive.state()
         await d.drive.set_position(state.x - gx, state.y - gy, state.theta_deg)
         await sir.poll()
-        sir.cube = None
+        sir.rebased()
         d.telemetry.set_cluster_point((0.0, 0.0))  # the origin of the re-based frame
 
     def measured(self, spread: float) -> None:

@@ -30,7 +30,10 @@ async def turn(
 async def straight(
     d: Devices, sir: SIR, distance: float, speed: float, obstacle_m: float | None = None
 ) -> Outcome:
-    """Drive straight; moving forward, an obstacle nearer than `obstacle_m` stops it."""
+    """Drive straight; moving forward, an obstacle nearer than `obstacle_m` stops it.
+    Backing up goes only as far as no cube seen lately is behind (`SIR.room_behind`)."""
+    if distance < 0:
+        distance = -sir.room_behind(-distance)
     if abs(distance) < 0.005:
         return Outcome.DONE
     await d.drive.straight(distance, speed)

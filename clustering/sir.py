@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +33,12 @@ CAMERA_PERIOD_S = 0.3
 FRESH_TIMEOUT_S = 0.5
 STALL_LIMIT = 3
 """Consecutive stalled readings before the wheels count as stalled (thesis 6.4.2)."""
+MEMORY_S = 20.0
+"""Cubes sighted this recently are remembered, so the robot does not back into them."""
+MEMORY_CUBES = 64
+BACKING_CLEAR_M = 0.06 + 0.025 + 0.02
+"""Robot radius and half a cube, plus 2 cm for a remembered cube that has been nudged or
+was placed a little off: the centre distance at which backing up would touch it."""
 
 
 @dataclass(frozen=True)
@@ -83,6 +90,8 @@ class SIR:
         self.psd: PsdReading | None = None
         self.drive: DriveState | None = None
         self.cube: CubeEstimate | None = None
+        self.seen: deque[CubeEstimate] = deque(maxlen=MEMORY_CUBES)
+        """Recent sightings, in the robot's global frame (cleared when it is re-based)."""
         self.frames = 0
         self.stall_count = 0
         self._updated = asyncio.Event()
@@ -127,7 +136,33 @@ class SIR:
         self.cube = CubeEstimate(
             gx, gy, frame.t, math.hypot(sighting.forward, sighting.left), self.frames
         )
+        self.seen.append(self.cube)
         return self.cube
+
+    def rebased(self) -> None:
+        """The global frame moved (a new or corrected cluster point): sightings in the old
+        one no longer say where cubes are."""
+        self.cube = None
+        self.seen.clear()
+
+    def room_behind(self, wanted: float) -> float:
+        """How far, up to `wanted`, the robot can back up without touching a cube it saw in
+        the last MEMORY_S seconds.
+
+        No PSD looks back (thesis 2.1), so a robot backing up is blind, and recordings
+        showed robots backing cubes into walls where no robot can get behind them again
+        (`benchmarks/wall_cubes.py`).  Only cubes seen are known; one never seen is still
+        hit, as the thesis robots would."""
+        pose, now = self.pose, self.d.timer.now()
+        room = wanted
+        for cube in self.seen:
+            if now - cube.t > MEMORY_S:
+                continue
+            ahead, left = pose.to_local(cube.x, cube.y)
+            if ahead > 0.0 or abs(left) >= BACKING_CLEAR_M:
+                continue
+            room = min(room, max(0.0, -ahead - math.sqrt(BACKING_CLEAR_M**2 - left**2)))
+        return room
 
     async def run(self) -> None:
         """Task: keep the estimates fresh (thesis 4.8: this process runs continuously)."""

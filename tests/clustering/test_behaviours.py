@@ -3,19 +3,22 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from clustering import motion
 from clustering.behavior import Behavior, Result, Status
 from clustering.cluster import ClusterPoint, angle_at_cube_deg
 from clustering.commander import Commander
-from clustering.explorer import TURN_STEP_DEG, Explorer, crossing_cycle
+from clustering.explorer import TURN_STEP_DEG, Avoider, Explorer, crossing_cycle
 from clustering.implicit import transition
 from clustering.local import FirstClusterPoint
 from clustering.pusher import Pusher
-from clustering.sir import SIR, Pose2
+from clustering.sir import BACKING_CLEAR_M, MEMORY_S, SIR, CubeEstimate, Pose2
 from clustering.vision import default_tables
+from robotics.drive import DriveState
 from tests.clustering.lockstep import lockstep_sir, run_pusher
 from tests.helpers import RunningWorld
 from world.model import NoiseModel, Pose, Scenario
@@ -212,3 +215,45 @@ async def test_an_explorer_turning_away_from_a_robot_answers_its_call(
         assert len(headings) == 2 and abs(turned - TURN_STEP_DEG) < 5.0  # one step in
     finally:
         sir_task.cancel()
+
+
+async def test_an_avoider_does_not_back_into_a_cube_it_saw(world_factory, robot_factory) -> None:  # type: ignore[no-untyped-def]
+    """No PSD looks back (thesis 2.1): a robot backing up used to push cubes behind it into
+    walls, where none can be brought back (recorded `age` seed 6, 828 s).  A robot that saw
+    a cube, then turned its back on it, backs up only as far as it clears the cube."""
+    cube = Pose(1.66, 1.0, 0.0)
+    world, devices, sir, sir_task = await lockstep_sir(
+        world_factory, robot_factory, (cube,), (1.5, 1.0, 0.0)
+    )
+    try:
+        assert await sir.look() is not None
+        await motion.turn(devices, sir, 180.0)  # the cube is now 16 cm behind the centre
+        await Avoider(devices, sir, np.random.default_rng(1)).run()
+    finally:
+        sir_task.cancel()
+    x, y, _ = world.sim.truth()["cubes"][0]
+    assert math.dist((x, y), (cube.x, cube.y)) < 0.005, "the cube was pushed"
+
+
+def test_room_behind_counts_recent_cubes_behind_and_forgets_on_a_rebase() -> None:
+    now = SimpleNamespace(t=100.0)
+    devices = SimpleNamespace(timer=SimpleNamespace(now=lambda: now.t))
+    sir = SIR(devices, default_tables())  # type: ignore[arg-type]
+    sir.drive = DriveState(
+        t=100.0, done=True, remaining=0.0, stalled=False, x=0.0, y=0.0, theta_deg=0.0
+    )
+    assert sir.room_behind(0.2) == 0.2
+    sir.seen.append(CubeEstimate(-0.2, 0.0, 95.0, 0.2, 1))  # straight behind
+    assert sir.room_behind(0.2) == pytest.approx(0.2 - BACKING_CLEAR_M)
+    sir.seen.append(CubeEstimate(-0.12, 0.09, 95.0, 0.2, 2))  # behind, off to the left
+    assert sir.room_behind(0.2) == pytest.approx(0.12 - math.sqrt(BACKING_CLEAR_M**2 - 0.09**2))
+    sir.seen.append(CubeEstimate(-0.01, 0.09, 95.0, 0.2, 3))  # beside, touching
+    assert sir.room_behind(0.2) == 0.0
+    now.t = 95.0 + MEMORY_S + 0.1  # all seen too long ago
+    assert sir.room_behind(0.2) == 0.2
+    now.t = 100.0
+    sir.seen.append(CubeEstimate(0.2, 0.0, 99.0, 0.2, 4))  # in front: no matter
+    sir.seen.append(CubeEstimate(-0.1, 0.2, 99.0, 0.2, 5))  # behind, but clear to the side
+    assert sir.room_behind(0.2) == 0.0
+    sir.rebased()
+    assert sir.room_behind(0.2) == 0.2
