@@ -36,9 +36,14 @@ STALL_LIMIT = 3
 MEMORY_S = 20.0
 """Cubes sighted this recently are remembered, so the robot does not back into them."""
 MEMORY_CUBES = 64
-BACKING_CLEAR_M = 0.06 + 0.025 + 0.02
-"""Robot radius and half a cube, plus 2 cm for a remembered cube that has been nudged or
-was placed a little off: the centre distance at which backing up would touch it."""
+SAME_CUBE_M = 0.12
+"""A sighting this near an older one is taken for the same cube, moved or seen again: the
+cube a Pusher pushes is sighted every 0.3 s along its way, and the trail of its old
+places must not read as cubes behind the robot."""
+BACKING_CLEAR_M = 0.06 + 0.025 + 0.01
+"""Robot radius and half a cube, plus 1 cm for a remembered cube placed a little off:
+the centre distance at which backing up would touch it.  A cube beside the robot, farther
+out than this, is left out; backing past it would at most nudge it sideways."""
 
 
 @dataclass(frozen=True)
@@ -91,7 +96,8 @@ class SIR:
         self.drive: DriveState | None = None
         self.cube: CubeEstimate | None = None
         self.seen: deque[CubeEstimate] = deque(maxlen=MEMORY_CUBES)
-        """Recent sightings, in the robot's global frame (cleared when it is re-based)."""
+        """Recent sightings, one per cube, in the robot's global frame (cleared when the
+        frame is re-based)."""
         self.frames = 0
         self.stall_count = 0
         self._updated = asyncio.Event()
@@ -136,8 +142,14 @@ class SIR:
         self.cube = CubeEstimate(
             gx, gy, frame.t, math.hypot(sighting.forward, sighting.left), self.frames
         )
-        self.seen.append(self.cube)
+        self._remember(self.cube)
         return self.cube
+
+    def _remember(self, cube: CubeEstimate) -> None:
+        kept = [c for c in self.seen if math.dist((c.x, c.y), (cube.x, cube.y)) >= SAME_CUBE_M]
+        self.seen.clear()
+        self.seen.extend(kept)
+        self.seen.append(cube)
 
     def rebased(self) -> None:
         """The global frame moved (a new or corrected cluster point): sightings in the old

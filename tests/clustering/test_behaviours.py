@@ -257,3 +257,18 @@ def test_room_behind_counts_recent_cubes_behind_and_forgets_on_a_rebase() -> Non
     assert sir.room_behind(0.2) == 0.0
     sir.rebased()
     assert sir.room_behind(0.2) == 0.2
+
+
+def test_the_trail_of_a_pushed_cube_is_one_cube_not_many() -> None:
+    """A Pusher sights its cube every 0.3 s as it pushes it along: after delivering it,
+    the robot must still be free to back up over the cube's old places."""
+    devices = SimpleNamespace(timer=SimpleNamespace(now=lambda: 10.0))
+    sir = SIR(devices, default_tables())  # type: ignore[arg-type]
+    sir.drive = DriveState(
+        t=10.0, done=True, remaining=0.0, stalled=False, x=0.5, y=0.0, theta_deg=0.0
+    )
+    for i in range(15):  # pushed from x = 0 to x = 0.5 + contact, 3.6 cm per sighting
+        sir._remember(CubeEstimate(0.09 + 0.036 * i, 0.0, 5.0 + 0.3 * i, 0.09, i))
+    sir._remember(CubeEstimate(0.5, 0.5, 9.0, 0.5, 99))  # another cube, well apart
+    assert [(round(c.x, 3), c.y) for c in sir.seen] == [(0.594, 0.0), (0.5, 0.5)]
+    assert sir.room_behind(0.2) == 0.2
