@@ -164,20 +164,25 @@ async def spin() -> None:
         await asyncio.sleep(0)
 
 
+async def woken_by(
+    timer: Timer, sleeper: asyncio.Task[None], ticks: list[tuple[float, int]], instance: str
+) -> list[bool]:
+    """Feed ticks (t, seq) of a world instance; whether the sleeper was done after each."""
+    await spin()
+    done = []
+    for t, seq in ticks:
+        tick(timer, t, seq, instance)
+        await spin()
+        done.append(sleeper.done())
+    return done
+
+
 async def test_first_sleep_counts_from_the_worlds_time_not_from_zero() -> None:
     """A robot joining a world at t = 500 s: its first sleep of 1 s lasts 1 s."""
     timer, _, _ = fake_timer()
     sleeper = asyncio.create_task(timer.sleep(1.0))
-    await spin()
-    tick(timer, 500.0, 1)
-    await spin()
-    assert not sleeper.done(), "woke at once: the deadline was taken from t = 0"
-    tick(timer, 500.5, 2)
-    await spin()
-    assert not sleeper.done()
-    tick(timer, 501.0, 3)
-    await spin()
-    assert sleeper.done()
+    woke = await woken_by(timer, sleeper, [(500.0, 1), (500.5, 2), (501.0, 3)], "w1")
+    assert woke == [False, False, True], "woke at once: the deadline was taken from t = 0"
 
 
 async def test_a_tick_that_overtakes_the_registration_reply_is_still_acked() -> None:
@@ -203,16 +208,8 @@ async def test_first_sleep_after_a_world_restart_counts_from_the_new_worlds_time
     tick(timer, 0.5, 40)
     link.instance = "w2"  # the world went away; a resumed one is at t = 2 s already
     sleeper = asyncio.create_task(timer.sleep(1.0))
-    await spin()
-    tick(timer, 2.0, 1, "w2")
-    await spin()
-    assert not sleeper.done(), "woke at once: the deadline was taken from the old world's t"
-    tick(timer, 2.5, 2, "w2")
-    await spin()
-    assert not sleeper.done()
-    tick(timer, 3.0, 3, "w2")
-    await spin()
-    assert sleeper.done()
+    woke = await woken_by(timer, sleeper, [(2.0, 1), (2.5, 2), (3.0, 3)], "w2")
+    assert woke == [False, False, True], "woke at once: the deadline was the old world's t"
 
 
 async def test_the_old_worlds_last_tick_after_its_token_went_is_not_the_new_worlds_time() -> None:
@@ -226,16 +223,8 @@ async def test_the_old_worlds_last_tick_after_its_token_went_is_not_the_new_worl
     link.instance = "w2"  # registered with a world resumed at t = 1 s
     link.registered.set()
     sleeper = asyncio.create_task(timer.sleep(0.5))
-    await spin()
-    tick(timer, 1.06, 97, "w2")
-    await spin()
-    assert not sleeper.done(), "woke at once: the deadline was taken from the stale tick"
-    tick(timer, 1.5, 98, "w2")
-    await spin()
-    assert not sleeper.done()
-    tick(timer, 1.6, 99, "w2")
-    await spin()
-    assert sleeper.done()
+    woke = await woken_by(timer, sleeper, [(1.06, 97), (1.5, 98), (1.6, 99)], "w2")
+    assert woke == [False, False, True], "woke at once: the deadline was the stale tick's t"
 
 
 async def test_a_resumed_worlds_tick_with_an_acked_seq_is_acked_and_a_stale_one_is_not() -> None:

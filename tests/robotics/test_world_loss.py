@@ -118,17 +118,21 @@ def silent_world(free_port: int, monkeypatch: pytest.MonkeyPatch):
         w.close()
 
 
-async def test_a_world_that_does_not_answer_in_time_is_unavailable_not_a_refusal(
-    silent_world,
-) -> None:
-    world = silent_world(ignore_registrations=2)
-    opts = RobotOptions(
+def robot_of(world: SilentWorld) -> RobotOptions:
+    """Robot 1, connected to the stand-in world."""
+    return RobotOptions(
         robot_id=1,
         world=world.keys.world,
         net=net.NetOptions(connect=(f"tcp/127.0.0.1:{world.port}",)),
         connect_timeout_s=WAIT_S,
     )
-    async with open_devices(opts) as d:
+
+
+async def test_a_world_that_does_not_answer_in_time_is_unavailable_not_a_refusal(
+    silent_world,
+) -> None:
+    world = silent_world(ignore_registrations=2)
+    async with open_devices(robot_of(world)) as d:
         async with asyncio.timeout(WAIT_S):
             await d.link.world_up.wait()
             await d.link.register()  # two timeouts, then a body: no RegistrationError
@@ -141,13 +145,7 @@ async def test_a_world_that_does_not_answer_in_time_is_unavailable_not_a_refusal
 
 async def test_a_garbled_registration_reply_is_asked_again_not_a_crash(silent_world) -> None:
     world = silent_world(garble_registrations=2)
-    opts = RobotOptions(
-        robot_id=1,
-        world=world.keys.world,
-        net=net.NetOptions(connect=(f"tcp/127.0.0.1:{world.port}",)),
-        connect_timeout_s=WAIT_S,
-    )
-    async with open_devices(opts) as d:
+    async with open_devices(robot_of(world)) as d:
         async with asyncio.timeout(WAIT_S):
             await d.link.world_up.wait()
             await d.link.register()
