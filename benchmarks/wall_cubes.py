@@ -25,6 +25,7 @@ from collections import Counter
 from typing import Any
 
 from clustering.demo import WALL_BAND_CUBES
+from clustering.sir import Pose2
 from viewer.errors import RecordingError
 from viewer.recording import Recording, latest
 
@@ -76,13 +77,6 @@ CUBE_SIDE_M = 0.03
 """A cube less than this ahead of or behind the robot's centre is beside it."""
 
 
-def _robot_frame(pose: list[float], x: float, y: float) -> tuple[float, float]:
-    """(ahead, left) of a point as seen from a pose."""
-    dx, dy = x - pose[0], y - pose[1]
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    return c * dx + s * dy, -s * dx + c * dy
-
-
 def _motion(step: float) -> str:
     return "forward" if step > STILL_M else "backing" if step < -STILL_M else "turning"
 
@@ -103,8 +97,10 @@ def moves_to_walls(rec: Recording) -> dict[tuple[str, str, str], float]:
             if g1 >= NEAR_WALL_M or g0 - g1 <= 1e-4 or not robots:
                 continue
             r0, r1 = min(robots, key=lambda rr: math.dist(rr[0]["pose"][:2], c0[:2]))
-            step, _ = _robot_frame(r0["pose"], *r1["pose"][:2])
-            ahead, _ = _robot_frame(r0["pose"], c0[0], c0[1])
+            x, y, theta = r0["pose"]
+            seen_from = Pose2(x, y, math.degrees(theta))
+            step, _ = seen_from.to_local(*r1["pose"][:2])
+            ahead, _ = seen_from.to_local(c0[0], c0[1])
             motion, side = _motion(step), _side(ahead)
             status = latest(rec.statuses.get(r1["id"], []), t) or {}
             key = (status.get("behavior") or "?", motion, side)
