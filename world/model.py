@@ -74,8 +74,9 @@ class RobotModel:
     max_accel_mps2: float = 1.0
     max_alpha_rps2: float = 10.0
     drive_force_n: float = 2.0
-    """Force the wheels can apply: enough to push one or two cubes (0.74 N of floor friction
-    each), not a whole cluster, nor a wall; so a push into a big cluster stalls."""
+    """Force the wheels can apply: enough to push a row of up to five cubes (0.37 N of floor
+    friction each, `Scenario.cube_mass`), not a whole cluster, nor a wall; so a push into a
+    big cluster stalls, and one into a small group takes cubes off it."""
     camera: CameraModel = field(default_factory=CameraModel)
     psd: PsdModel = field(default_factory=PsdModel)
 
@@ -125,7 +126,8 @@ class Scenario:
     width: float = 2.0
     height: float = 2.0
     cube_size: float = 0.05
-    cube_mass: float = 0.15
+    cube_mass: float = 0.075
+    """A 5 cm cube of pine (docs/decisions.md, "Drive force 2 N, cubes of 75 g")."""
     cubes: tuple[Pose, ...] = ()
     walls: tuple[Wall, ...] = ()
     robot_starts: dict[int, Pose] = field(default_factory=dict)
@@ -163,7 +165,7 @@ class Scenario:
                 height=float(arena.get("height", 2.0)),
                 wall_height=float(arena.get("wall_height", 0.15)),
                 cube_size=float(data.get("cube_size", 0.05)),
-                cube_mass=float(data.get("cube_mass", 0.15)),
+                cube_mass=float(data.get("cube_mass", 0.075)),
                 cubes=tuple(_pose(c) for c in data.get("cubes", [])),
                 walls=tuple(
                     Wall(**{k: float(v) for k, v in w.items()}) for w in data.get("walls", [])

@@ -172,6 +172,30 @@ def test_driving_into_a_cube_pushes_it() -> None:
     assert not c.stalled, "a cube is light enough to push"
 
 
+def push_for(sim: Simulation, seconds: float, speed: float = 0.12) -> None:
+    sim.record(1).controller.set_speed(speed, 0.0)
+    for _ in range(int(seconds / sim.dt)):
+        sim.step()
+
+
+def test_a_row_of_four_cubes_is_pushed_but_a_cluster_stalls_the_robot() -> None:
+    """The drive force against the cubes' floor friction (docs/decisions.md, "Drive force
+    2 N, cubes of 75 g"): a robot can take a few cubes off a group, as thesis 6.2.2 saw
+    robots push cubes between two clusters, but a push into a big cluster stalls, which
+    is how a Pusher knows that it has delivered (6.2.3)."""
+    row = tuple(Pose(0.62 + 0.051 * i, 1.0, 0.0) for i in range(4))
+    sim = make_sim(Pose(0.5, 1.0, 0.0), cubes=row)
+    push_for(sim, 3.0)
+    assert not sim.record(1).controller.stalled
+    assert all(p.x > c.x + 0.1 for p, c in zip(sim.arena.cube_poses(), row, strict=True))
+    block = tuple(
+        Pose(0.62 + 0.051 * i, 0.898 + 0.051 * j, 0.0) for i in range(5) for j in range(5)
+    )
+    sim = make_sim(Pose(0.5, 1.0, 0.0), cubes=block)
+    push_for(sim, 3.0)
+    assert sim.record(1).controller.stalled
+
+
 def test_max_speed_for_60s_never_leaves_the_arena() -> None:
     """Seeded random max-speed commands, pushing cubes into walls and corners."""
     cubes = (
