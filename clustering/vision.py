@@ -236,9 +236,10 @@ def density(
     if not known.any():
         return DensityEstimate(total, shares, densest, None)
     weights, floor_rows, cols = weights[known], floor_rows[known], cols[known]
-    forward, left = tables.locate(
-        float(np.average(floor_rows, weights=weights)), float(np.average(cols, weights=weights))
-    )
+    # The mean of rows all at the bottom came out as 59.00000000000001 (rounding), outside
+    # the tables: a robot facing a cube at its front crashed its clustering on it.
+    row = min(float(np.average(floor_rows, weights=weights)), tables.height - 1.0)
+    forward, left = tables.locate(row, float(np.average(cols, weights=weights)))
     ahead, aside = _floor_points(tables, floor_rows, cols)
     spread = SQRT2 * math.sqrt(
         float(np.average((ahead - forward) ** 2 + (aside - left) ** 2, weights=weights))

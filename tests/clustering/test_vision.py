@@ -310,6 +310,20 @@ def test_centre_of_density_lies_where_the_cubes_are(tables: DistanceTables, side
     assert math.dist(estimate.centre, mean) < 0.08
 
 
+@pytest.mark.parametrize("width", [1, 19, 63])
+def test_a_cube_filling_the_bottom_of_the_image_has_a_centre(
+    tables: DistanceTables, width: int
+) -> None:
+    """A cube at the robot's front fills the image's bottom rows; the weighted mean of its
+    pixels' rows, all 59, once came out as 59.00000000000001 and raised (rounding)."""
+    image = np.full((CAM.height, CAM.width, 3), FLOOR_RGB, dtype=np.uint8)
+    image[40:, :width] = CUBE_RGB
+    estimate = density([image], tables, FILTER, [0.0])
+    assert estimate.centre is not None
+    assert estimate.centre[0] == pytest.approx(tables.row2meter[-1])
+    assert estimate.centre[1] > 0, "the cube is on the left of the image"
+
+
 def test_density_needs_one_heading_per_image(tables: DistanceTables) -> None:
     with pytest.raises(ValueError):
         density(three_shots(scene()), tables, FILTER, (0.0, 20.0))
