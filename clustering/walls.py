@@ -117,6 +117,9 @@ def wall_behind(
     return WallStretch(side, (nx, ny), (tx, ty), (float(mean[0]), float(mean[1])))
 
 
+ROBOT_CLEAR_M = 0.10
+"""A robot's centre is never nearer a wall than its radius (6 cm), and the camera sees the
+floor from about 0.1 m ahead: a wall line nearer the robot than this is a bad fit."""
 NEAR_M = 0.5
 """A wall is taken to be near a point when a foot seen of it is this close: far enough to
 catch a point drifted well behind the wall (0.53 m in a recorded run came in steps), near
@@ -133,12 +136,15 @@ def moved_inside(
     side; None if it already does, or no straight wall is seen near it.
 
     The robot stands inside the arena, so a point on the far side of a wall line from
-    the robot lies behind that wall."""
+    the robot lies behind that wall.  A line that passes within ROBOT_CLEAR_M of the robot
+    is no wall it saw, and says nothing: its feet scatter (far rows), its direction is
+    off, and the side the robot is on is a guess (a recorded run moved a point 0.65 m
+    behind a wall on one such line, seed 6, 1533 s)."""
     try:
         stretch = wall_behind(feet, point, NEAR_M)
     except Corner:
         return None
-    if stretch is None:
+    if stretch is None or abs(stretch.gap_of(*robot)) < ROBOT_CLEAR_M:
         return None
     n = np.asarray(stretch.normal)
     inside = stretch.gap

@@ -213,6 +213,32 @@ def test_a_cluster_point_well_inside_or_far_from_the_wall_seen_stays() -> None:
     assert walls.moved_inside(np.empty((0, 2)), (1.0, 2.2), (1.0, 1.5), 0.35) is None
 
 
+SCATTERED_FEET = [
+    (-0.373, 0.163),
+    (-0.397, 0.318),
+    (-0.383, 0.276),
+    (-0.377, 0.274),
+    (-0.365, 0.238),
+    (-0.354, 0.206),
+    (-0.348, 0.204),
+    (-0.347, 0.232),
+]
+"""Wall feet a robot saw 0.5 m off in a recorded run (`implicit` seed 6, 1533 s, robot 6's
+frame), with the feet of two farther stretches that play no part."""
+
+
+def test_a_line_fitted_through_the_robot_does_not_move_the_cluster_point() -> None:
+    """The line through these scattered feet passes 6 cm from the robot, on the far side
+    from the cluster point; taken for a wall, it moved the point 0.65 m, out of the arena."""
+    farther = [(0.6 + 0.008 * i, 0.275 - 0.012 * i) for i in range(11)]
+    farther += [(-0.142 + 0.008 * i, 0.553 - 0.006 * i) for i in range(8)]
+    feet = np.array(SCATTERED_FEET + farther)
+    robot = (-0.295, -0.293)
+    stretch = walls.wall_behind(feet, (0.0, 0.0), walls.NEAR_M)
+    assert stretch is not None and abs(stretch.gap_of(*robot)) < walls.ROBOT_CLEAR_M
+    assert walls.moved_inside(feet, (0.0, 0.0), robot, 0.35) is None
+
+
 def test_a_cluster_point_in_a_corner_is_not_moved_along_a_guess() -> None:
     feet = seen_feet((0.1, 0.1), 0.30, 225)
     assert walls.moved_inside(feet, (0.05, 0.05), (0.31, 0.31), 0.35) is None
