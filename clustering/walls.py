@@ -144,11 +144,14 @@ def moved_inside(
         stretch = wall_behind(feet, point, NEAR_M)
     except Corner:
         return None
-    if stretch is None or abs(stretch.gap_of(*robot)) < ROBOT_CLEAR_M:
+    if stretch is None:
+        return None
+    robot_gap = stretch.gap_of(*robot)
+    if abs(robot_gap) < ROBOT_CLEAR_M:
         return None
     n = np.asarray(stretch.normal)
     inside = stretch.gap
-    if stretch.gap_of(*robot) < 0.0:  # the robot is on the other side: the point is behind
+    if robot_gap < 0.0:  # the robot is on the other side: the point is behind
         n, inside = -n, -inside
     if inside >= margin:
         return None
