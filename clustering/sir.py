@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from clustering.bodies import robots_seen
 from clustering.vision import DistanceTables, detect_cube
 from robotics.drive import DriveState
 from robotics.errors import WorldUnavailable
@@ -95,6 +96,9 @@ class SIR:
         self.psd: PsdReading | None = None
         self.drive: DriveState | None = None
         self.cube: CubeEstimate | None = None
+        self.robots: npt.NDArray[np.float64] = np.empty((0, 2))
+        """Centres of the robot bodies in the latest frame (`clustering.bodies`), in the
+        robot's global frame; a Pusher looks there for robots in its way (thesis 5.3)."""
         self.seen: deque[CubeEstimate] = deque(maxlen=MEMORY_CUBES)
         """Recent sightings, one per cube, in the robot's global frame (cleared when the
         frame is re-based)."""
@@ -131,13 +135,16 @@ class SIR:
         state = await self.d.drive.state()
         self.drive = state
         self.frames += 1
+        pose = Pose2(state.x, state.y, state.theta_deg)
+        self.robots = pose.points_to_global(
+            robots_seen(frame.image, self.tables, self.d.image_filter)
+        )
         sighting = detect_cube(frame.image, self.tables, self.d.image_filter)
         found = [] if sighting is None else [Detection(sighting.row, sighting.start, sighting.end)]
         self.d.telemetry.set_detections(frame.t, found)
         if sighting is None:
             self.cube = None
             return None
-        pose = Pose2(state.x, state.y, state.theta_deg)
         gx, gy = pose.to_global(sighting.forward, sighting.left)
         self.cube = CubeEstimate(
             gx, gy, frame.t, math.hypot(sighting.forward, sighting.left), self.frames
@@ -155,6 +162,7 @@ class SIR:
         """The global frame moved (a new or corrected cluster point): sightings in the old
         one no longer say where cubes are."""
         self.cube = None
+        self.robots = np.empty((0, 2))
         self.seen.clear()
 
     def room_behind(self, wanted: float) -> float:
