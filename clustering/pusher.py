@@ -18,9 +18,11 @@ A cube with too little room behind it for steps 5 to 8, near a wall, is pushed a
 wall first and off it at a shallow angle: the re-designed approach of thesis chapter 8
 (`clustering.walls`).  On the way the robot looks for a second cube in its path and for
 the next wall ahead of a leg, and it leaves a cube near a wall to another robot already
-at it (`clustering.bodies`): each of these lost cubes to the walls in recorded runs.  While pushing, a cube that is no longer in front (PSD and camera)
-is lost; the robot backs up and looks 20 degrees to either side to find it again, or
-gives up.
+at it (`clustering.bodies`): each of these lost cubes to the walls in recorded runs.  A
+robot the camera shows in the way of a push is waited for, and if it stays, the cube is
+left and the robot avoided (thesis 5.3).  While pushing, a cube that is no longer in front
+(PSD and camera) is lost; the robot backs up and looks 20 degrees to either side to find
+it again, or gives up.
 """
 
 from __future__ import annotations
@@ -85,6 +87,15 @@ CROWDED_WALL_M = 0.25
 the wall (`walls.ROOM_M`) or a go-round at one robot length could both reach the wall.
 Two Pushers lost cubes 17 to 21 cm off a wall (seed 2); at 0.35 m the rule also left
 cubes a robot merely drove past, in the small arena, where most cubes are that near."""
+PATH_AHEAD_M = 0.30
+"""A robot whose centre is this near ahead is in the way of a push: the pushed cube's far
+side is 0.115 m ahead of the pusher's centre, the other robot's back touches it with its
+centre at 0.175 m, and the push closes the rest in about a second, three camera frames."""
+PATH_HALF_M = 0.12
+"""Two body radii: a robot whose centre is farther than this beside the path is missed."""
+GIVE_WAY_S = 6.0
+"""How long a Pusher stands for a robot in its way to move off (most robots in the way
+are exploring and pass in a second or two) before it leaves the cube and avoids."""
 PUSH_TIMEOUT_S = 90.0
 """Longest push (step 9); pushing across the whole arena takes about 25 s, so a push that
 goes on longer is stuck somehow, and the robot had better explore again."""
@@ -398,6 +409,9 @@ class Pusher(Behavior):
             await d.drive.set_speed(PUSH_SPEED, steer)
             await sir.fresh()
             assert sir.psd is not None
+            in_the_way = self._robot_in_the_way()
+            if in_the_way is not None and not await self._give_way(*in_the_way):
+                return Result.OBSTACLE
             to_cluster = sir.pose.distance(0.0, 0.0)
             if to_cluster < ARRIVE_M:
                 log.debug(
@@ -435,6 +449,42 @@ class Pusher(Behavior):
         await d.drive.stop()
         log.debug("robot %d: no progress pushing for %.0f s", d.robot_id, PUSH_TIMEOUT_S)
         return Result.GAVE_UP
+
+    def _robot_in_the_way(self) -> tuple[float, float] | None:
+        """Where (ahead, left) the latest frame shows a robot in the path of the push, if
+        it does (thesis 5.3).
+
+        The PSDs cannot help: the front one reads the pushed cube, and the side ones look
+        40 degrees off the path.  A Pusher that drove on shoved the robot in its way
+        sideways into three cubes, and they pushed a fourth into a wall (seed 2 on
+        979aa2c, 563 s)."""
+        for x, y in self.sir.robots:
+            ahead, left = self.sir.pose.to_local(float(x), float(y))
+            if 0.0 < ahead < PATH_AHEAD_M and abs(left) < PATH_HALF_M:
+                return ahead, left
+        return None
+
+    async def _give_way(self, ahead: float, left: float) -> bool:
+        """Stand while a robot is in the way; True once it has moved off, False after
+        GIVE_WAY_S, when the cube is left where it is for the robot to avoid."""
+        d, sir = self.d, self.sir
+        await d.drive.stop()
+        log.debug(
+            "robot %d: a robot %.2f m ahead and %.2f m left is in the way of the push, "
+            "%.2f m from the cluster point, at t=%.1f",
+            d.robot_id,
+            ahead,
+            left,
+            sir.pose.distance(0.0, 0.0),
+            d.timer.now(),
+        )
+        until = d.timer.now() + GIVE_WAY_S
+        while d.timer.now() < until:
+            await sir.fresh()
+            if self._robot_in_the_way() is None:
+                return True
+        log.debug("robot %d: the robot in the way stayed, leaving the cube", d.robot_id)
+        return False
 
     async def _delivered(self) -> Result:
         """Back off to the fixed distance, re-estimate the cluster and nudge its position.

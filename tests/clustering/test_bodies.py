@@ -115,3 +115,34 @@ async def test_a_communicator_turns_to_the_robot_the_camera_sees_aside(
         assert robot_ahead(seen, range_m)
     finally:
         sir_task.cancel()
+
+
+def robot_2_at(truth: dict[str, object]) -> tuple[float, float]:
+    (robot,) = [r for r in truth["robots"] if r["id"] == 2]  # type: ignore[attr-defined]
+    return robot["pose"][0], robot["pose"][1]
+
+
+@pytest.mark.parametrize(("other", "in_the_way"), [((1.2, 1.0), True), ((1.2, 1.3), False)])
+async def test_a_pusher_stops_for_a_robot_in_the_way_of_its_push(
+    world_factory: Callable[..., Awaitable[RunningWorld]],
+    robot_factory: RobotFactory,
+    other: tuple[float, float],
+    in_the_way: bool,
+) -> None:
+    """Robot 2 stands still on the line from the cube to the cluster point (thesis 5.3: a
+    Pusher that meets robots on its way tries to avoid them).  The Pusher stops short of
+    it and, as it does not move off, leaves the cube; a robot well beside the path is
+    passed, and the cube is delivered."""
+    world, devices, sir, sir_task = await lockstep_sir(
+        world_factory, robot_factory, (Pose(0.8, 1.0, 0.0),), (0.5, 1.0, 0.0), (other,)
+    )
+    result = await run_pusher(devices, sir, sir_task, (0.5, 1.0, 0.0), (1.7, 1.0))
+    truth = world.sim.truth()
+    ((x, _, _),) = truth["cubes"]
+    assert math.dist(robot_2_at(truth), other) < 0.005
+    if in_the_way:
+        assert result is Result.OBSTACLE
+        assert x < other[0] - 0.06 - 0.025
+    else:
+        assert result is Result.DONE
+        assert x > 1.5
