@@ -58,6 +58,14 @@ def build_parser() -> argparse.ArgumentParser:
         f"(default {scenario.DEFAULT_WALL_MARGIN_M}; 0: cubes may touch the walls)",
     )
     g.add_argument(
+        "--corner-margin",
+        type=non_negative,
+        default=scenario.DEFAULT_CORNER_MARGIN_M,
+        metavar="M",
+        help="place no cube this near two walls at once, where no robot gets behind it "
+        f"(default {scenario.DEFAULT_CORNER_MARGIN_M}; 0: cubes may lie in corners)",
+    )
+    g.add_argument(
         "--no-noise", action="store_true", help="switch every sensor and encoder noise off"
     )
     g.add_argument("--resume", metavar="FILE", help="restart from a checkpoint file")
@@ -148,7 +156,14 @@ def build_simulation(args: argparse.Namespace) -> Simulation:
         scen = scenario.load(args.scenario)
     else:
         w, h = args.arena
-        scen = scenario.generate(w, h, args.cubes, args.seed, wall_margin=args.wall_margin)
+        scen = scenario.generate(
+            w,
+            h,
+            args.cubes,
+            args.seed,
+            wall_margin=args.wall_margin,
+            corner_margin=args.corner_margin,
+        )
     if args.no_noise:
         scen = scen.with_noise(NoiseModel.off())
     return Simulation(scen)

@@ -13,6 +13,10 @@ from world.model import NoiseModel, Pose, RobotModel, Scenario
 MAX_PLACEMENT_TRIES = 200_000
 DEFAULT_WALL_MARGIN_M = 0.15
 """One robot length (EyeBot diameter plus a little): see `generate`."""
+DEFAULT_CORNER_MARGIN_M = 0.20
+"""No cube is placed this near two walls at once: see `generate`.  It equals the room a
+Pusher needs behind a cube for its go-round (`clustering.walls.ROOM_M`); the world knows
+no behaviour, so a test keeps the two equal."""
 
 
 def generate(
@@ -23,20 +27,27 @@ def generate(
     cube_size: float = 0.05,
     noise: NoiseModel | None = None,
     wall_margin: float = DEFAULT_WALL_MARGIN_M,
+    corner_margin: float = DEFAULT_CORNER_MARGIN_M,
 ) -> Scenario:
-    """Place `cubes` cubes uniformly at random without overlap, `wall_margin` off the walls.
+    """Place `cubes` cubes uniformly at random without overlap, `wall_margin` off the walls
+    and not within `corner_margin` of two walls at once.
 
     A robot pushes a cube only from behind, so it can never bring back one lying closer to a
     wall than its own diameter (thesis chapter 8: "the robots have trouble to cluster cubes
     that are close to walls").  The default margin, one robot length, scatters the cubes
     where a pusher can reach every side of them; `wall_margin=0` gives the thesis' hardest
     case, cubes touching the walls (the cube's own half diagonal is always kept, so a
-    rotated cube still fits inside).
+    rotated cube still fits inside).  One robot length off each of two walls is not enough
+    in a corner: a robot passing between the cube and either wall would touch one of them,
+    so it cannot get behind the cube, and the cube is never fetched (seed 6 failed on
+    every commit measured, on a cube 0.17 and 0.19 m off two walls; docs/decisions.md).
+    `corner_margin=0` allows such cubes.
     """
     if cubes < 0:
         raise ScenarioError("the number of cubes cannot be negative")
-    if not (math.isfinite(wall_margin) and wall_margin >= 0):
-        raise ScenarioError(f"the wall margin must be a non-negative distance, not {wall_margin}")
+    for name, margin in (("wall", wall_margin), ("corner", corner_margin)):
+        if not (math.isfinite(margin) and margin >= 0):
+            raise ScenarioError(f"the {name} margin must be a non-negative distance, not {margin}")
     rng = np.random.default_rng(seed)
     half_diag = max(cube_size * math.sqrt(2) / 2, wall_margin)
     if width <= 2 * half_diag or height <= 2 * half_diag:
@@ -52,7 +63,8 @@ def generate(
             raise ScenarioError(f"cannot place {cubes} cubes without overlap in {width}x{height} m")
         x = float(rng.uniform(half_diag, width - half_diag))
         y = float(rng.uniform(half_diag, height - half_diag))
-        if all(math.hypot(x - p.x, y - p.y) >= min_gap for p in placed):
+        cornered = min(x, width - x) < corner_margin and min(y, height - y) < corner_margin
+        if not cornered and all(math.hypot(x - p.x, y - p.y) >= min_gap for p in placed):
             placed.append(Pose(x, y, float(rng.uniform(-math.pi, math.pi))))
     return Scenario(
         width=width,
