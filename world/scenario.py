@@ -54,6 +54,11 @@ def generate(
         raise ScenarioError(
             f"arena {width}x{height} m is too small for a cube {half_diag} m off the walls"
         )
+    if max(width, height) < 2 * corner_margin:
+        raise ScenarioError(
+            f"arena {width}x{height} m has no place {corner_margin} m off two walls; "
+            "lower the corner margin"
+        )
     placed: list[Pose] = []
     min_gap = cube_size * math.sqrt(2)
     tries = 0

@@ -39,3 +39,9 @@ def test_seed_6_loses_its_corner_cube_and_other_layouts_stay() -> None:
 def test_a_bad_corner_margin_is_refused(margin: float) -> None:
     with pytest.raises(ScenarioError, match="corner margin"):
         generate(corner_margin=margin)
+
+
+def test_an_arena_all_corner_is_refused_with_a_clear_error() -> None:
+    with pytest.raises(ScenarioError, match="corner margin"):
+        generate(0.35, 0.35, 1, corner_margin=0.2)
+    assert len(generate(0.35, 0.35, 1, corner_margin=0.0).cubes) == 1
