@@ -5,6 +5,14 @@ tied to a body that does not move (cubes) or to a kinematic control body (robots
 pivot joint and a gear joint with ``max_bias = 0``, so the joints only remove relative
 velocity, with a force limit.  For a robot the limit is its drive force, so it can push
 a cube but not a wall; for a cube it is Coulomb friction, mu * m * g.
+
+Wheels grip far harder across the heading than along it: along it only the drive force
+moves the robot, across it the tyres must slide on the floor.  The pivot joint's limit is
+the same in every direction, so each substep also takes the sideways slip off a robot's
+velocity, up to the rest of its tyres' friction (`RobotBody.hold_sideways`).  Without it
+one robot shoved another sideways at 2 N, a motion the shoved robot's wheels never
+measured: its dead reckoning drifted half a metre and its cluster point went behind a
+wall (docs/decisions.md, "Wheels do not slide sideways").
 """
 
 from __future__ import annotations
@@ -45,6 +53,21 @@ class RobotBody:
         """Wheel force: the drive force when alive, floor friction when inert."""
         self.pivot.max_force = force
         self.gear.max_force = force * self.model.radius_m
+
+    def hold_sideways(self, dt: float) -> None:
+        """Take the sideways slip off the body's velocity, as far as the tyres' friction
+        beyond the pivot's own limit can in `dt`: a robot slides sideways only when pushed
+        harder than mu * m * g."""
+        extra = ROBOT_FLOOR_MU * self.model.mass_kg * GRAVITY - self.pivot.max_force
+        if extra <= 0.0:
+            return
+        heading = self.body.angle
+        nx, ny = -math.sin(heading), math.cos(heading)
+        vx, vy = self.body.velocity
+        slip = vx * nx + vy * ny
+        limit = extra * dt / self.model.mass_kg
+        held = max(-limit, min(limit, slip))
+        self.body.velocity = (vx - held * nx, vy - held * ny)
 
     @property
     def forward_speed(self) -> float:
@@ -148,6 +171,8 @@ class Arena:
         """Advance dt seconds in fixed substeps, then keep every body inside the arena."""
         sub = dt / SUBSTEPS
         for _ in range(SUBSTEPS):
+            for robot in self.robots.values():
+                robot.hold_sideways(sub)
             self.space.step(sub)
         self._contain()
 

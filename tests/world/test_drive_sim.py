@@ -196,6 +196,25 @@ def test_a_row_of_four_cubes_is_pushed_but_a_cluster_stalls_the_robot() -> None:
     assert sim.record(1).controller.stalled
 
 
+@pytest.mark.parametrize(("victim_heading", "slides"), [(math.pi / 2, False), (0.0, True)])
+def test_a_robot_is_shoved_along_its_wheels_but_not_across_them(
+    victim_heading: float, slides: bool
+) -> None:
+    """Robot 1 drives into robot 2 standing idle.  Across robot 2's wheels (2 N against
+    the tyres' 6.3 N of friction) it barely moves; along them its 2 N drive gives way, as
+    a pushed cube does.  Before the tyres gripped sideways, a Pusher pressed against
+    another robot's side shoved it half a metre that its odometry never saw (seed 1)."""
+    sim = make_sim(Pose(0.5, 1.0, 0.0))
+    sim.spawn(2, Pose(0.65, 1.0, victim_heading))
+    push_for(sim, 4.0)
+    moved = sim.arena.robot_pose(2).x - 0.65
+    if slides:
+        assert moved > 0.2
+    else:
+        assert moved < 0.01
+        assert sim.record(1).controller.stalled
+
+
 def test_max_speed_for_60s_never_leaves_the_arena() -> None:
     """Seeded random max-speed commands, pushing cubes into walls and corners."""
     cubes = (
