@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -85,10 +86,16 @@ def render_topdown(truth: dict[str, Any], px_per_m: int = PX_PER_M) -> np.ndarra
 
 
 def write_png(truth: dict[str, Any], path: str | Path) -> Path:
+    """Write the top-down PNG atomically: a watcher that rewrites `latest.png` every few
+    seconds must never let a reader see half a file (the compose test read an empty one)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), render_topdown(truth)):
-        raise OSError(f"cannot write snapshot {path}")
+    ok, png = cv2.imencode(".png", render_topdown(truth))
+    if not ok:
+        raise OSError(f"cannot encode snapshot {path}")
+    partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
+    partial.write_bytes(png.tobytes())
+    os.replace(partial, path)
     return path
 
 
