@@ -43,6 +43,9 @@ REPORT_S = 10.0
 """Between two reports of a robot's own cluster point to the broadcaster."""
 SAME_M = 0.30
 """Two points this close are one cluster (dead reckoning drifts apart by about this much)."""
+READING_S = 3 * REPORT_S
+"""A robot's density reading older than this (three reports missed) is forgotten: the
+robot died, or holds another point now, and the cluster has grown since."""
 RECEIVE_S = 0.5
 BOUND_M = 1e3
 
@@ -134,6 +137,8 @@ class BroadcastNode:
         """Leading: the densest point known.  Following: the broadcaster's last word."""
         self.next_announce = now
         self.last_report = -math.inf
+        self.readings: dict[int, tuple[float, float]] = {}
+        """Leading: when each robot last reported the best point's cluster, and its density."""
         self.rejected: Counter[str] = Counter()
 
     def leading(self, now: float) -> bool:
@@ -151,21 +156,34 @@ class BroadcastNode:
             self.election.announced(sender, now)
             if self.election.leader(now) == sender:
                 self.best = point
+                self.readings = {} if point is None else {sender: (now, point.density)}
         elif point is not None and self.leading(now):
-            self.consider(point)
+            self.consider(sender, point, now)
 
-    def consider(self, point: Point) -> None:
-        """A broadcaster's rule: keep the densest point, with the latest density of it."""
+    def consider(self, sender: int, point: Point, now: float) -> None:
+        """A broadcaster's rule: keep the densest cluster, at a fixed place, with the mean
+        of the latest density each robot holding it read in the last READING_S.
+
+        A report near the best point is the same cluster, seen from another spot and
+        dead-reckoned in another robot's frame: it neither moves the point nor sets its
+        density alone.  When one reading did both, the announced point hopped 384 times in
+        a 3200 s run (median 0.11 m, 25 hops over SAME_M), and every robot farther than
+        SAME_M from the hop re-based onto it; readings of one cluster ranged 0.56 to 1.50,
+        so a low one also let any other cluster take over (docs/communication.md)."""
         best = self.best
-        if best is None or point.density > best.density * ADOPT_MARGIN:
+        if best is not None and point.near(best):
+            self.readings[sender] = (now, point.density)
+            recent = [v for t, v in self.readings.values() if now - t <= READING_S]
+            density = sum(recent) / len(recent)
+            self.best = Point(best.x, best.y, density, min(best.founded_at, point.founded_at))
+        elif best is None or point.density > best.density * ADOPT_MARGIN:
             self.best = point
-        elif point.near(best):
-            self.best = Point(best.x, best.y, point.density, min(best.founded_at, point.founded_at))
+            self.readings = {sender: (now, point.density)}
 
     def outgoing(self, now: float, own: Point | None) -> list[Outgoing]:
         if self.leading(now):
             if own is not None:
-                self.consider(own)
+                self.consider(self.id, own, now)
             if now < self.next_announce:
                 return []
             self.next_announce = now + PERIOD_S

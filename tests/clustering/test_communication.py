@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from clustering.bodies import robots_seen
-from clustering.broadcaster import PERIOD_S, TIMEOUT_S, BroadcastNode, Point
+from clustering.broadcaster import PERIOD_S, READING_S, TIMEOUT_S, BroadcastNode, Point
 from clustering.communicator import answer_call, answers, partner_among, robot_ahead
 from clustering.election import Election
 from clustering.framesync import Sighting
@@ -315,17 +315,61 @@ def test_one_broadcaster_spreads_the_densest_point_and_it_survives_the_broadcast
     swarm.own[4] = Point(-0.6, 0.2, 0.3, 5.0)  # robot 4 a sparse one
     swarm.run(40.0)
     dense = swarm.own[3]
-    assert all(swarm.own[r] == dense for r in (1, 2, 4)), swarm.own
+    assert all(holds(swarm.own[r], dense) for r in (1, 2, 4)), swarm.own
     swarm.kill(1)  # the broadcaster fails
     swarm.run(TIMEOUT_S + 3 * PERIOD_S)
     assert swarm.announcers(since=swarm.now - 2 * PERIOD_S) == {2}  # the next lowest id took over
     node = swarm.nodes[2]
     assert node.best is not None and math.hypot(node.best.x - 0.5, node.best.y + 0.4) < 1e-9
-    assert all(swarm.own[r] == dense for r in (2, 3, 4))  # the point was retained
+    assert all(holds(swarm.own[r], dense) for r in (2, 3, 4))  # the point was retained
     swarm.join(1)  # it comes back: it hears 2 first, then claims, and 2 falls silent
     swarm.run(TIMEOUT_S + 3 * PERIOD_S)
     assert swarm.announcers(since=swarm.now - 2 * PERIOD_S) == {1}
-    assert swarm.own[1] == dense
+    assert holds(swarm.own[1], dense)
+
+
+def holds(own: Point | None, point: Point | None) -> bool:
+    """The same point, its density the mean of readings equal to a float's rounding."""
+    return (
+        own is not None
+        and point is not None
+        and (own.x, own.y, own.founded_at) == (point.x, point.y, point.founded_at)
+        and own.density == pytest.approx(point.density)
+    )
+
+
+def leader_at(now: float) -> BroadcastNode:
+    node = BroadcastNode(1, 0.0)
+    assert node.leading(now)
+    return node
+
+
+def report(node: BroadcastNode, sender: int, x: float, y: float, dens: float, now: float) -> None:
+    node.receive(sender, Point(x, y, dens, 1.0).body("report"), now)
+
+
+def test_reports_of_the_best_cluster_neither_move_it_nor_set_its_density_alone() -> None:
+    node = leader_at(10.0)
+    report(node, 2, 0.50, 0.50, 0.80, 10.0)
+    report(node, 3, 0.62, 0.41, 1.20, 11.0)  # the same cluster, denser, from another frame
+    report(node, 4, 0.41, 0.58, 0.56, 12.0)  # the same cluster, a sparse view of it
+    assert node.best is not None
+    assert (node.best.x, node.best.y) == (0.50, 0.50)
+    assert node.best.density == pytest.approx((0.80 + 1.20 + 0.56) / 3)
+    report(node, 5, -0.6, -0.6, 0.90, 13.0)  # a rival no denser than the mean: not taken
+    assert (node.best.x, node.best.y) == (0.50, 0.50)
+    report(node, 5, -0.6, -0.6, 1.10, 14.0)  # clearly denser than the mean: taken
+    assert (node.best.x, node.best.y) == (-0.6, -0.6) and node.best.density == 1.10
+
+
+def test_a_reading_of_a_robot_no_longer_reporting_is_forgotten() -> None:
+    node = leader_at(10.0)
+    report(node, 2, 0.5, 0.5, 0.4, 10.0)  # robot 2 dies after this report
+    report(node, 3, 0.5, 0.5, 1.0, 11.0)
+    report(node, 3, 0.5, 0.5, 1.2, 10.0 + READING_S)
+    assert node.best is not None and node.best.density == pytest.approx(0.8)
+    report(node, 3, 0.5, 0.5, 1.2, 11.0 + READING_S)
+    assert node.best.density == pytest.approx(1.2)
 
 
 def test_radio_traffic_stays_low() -> None:
