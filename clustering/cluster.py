@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -32,6 +33,8 @@ nearer a wall gather with too little room behind them for the go-round of 6.2.3,
 cluster point drifted (dead reckoning) behind a wall has every cube pushed into it."""
 ADOPT_MARGIN = 1.1
 """A spot must be this much denser than the own cluster to be adopted (no dithering)."""
+OWN_READINGS = 5
+"""The own cluster's density is the mean of this many latest readings of it."""
 
 
 @dataclass
@@ -42,6 +45,8 @@ class ClusterPoint:
     """Simulated time at which this cluster point was first founded (for the age rule)."""
     radius: float = MIN_RADIUS_M
     """How far round the origin the cluster's cubes lie, as last measured (`Scan.spread`)."""
+    readings: deque[float] = field(default_factory=lambda: deque(maxlen=OWN_READINGS))
+    """The latest density readings of the own cluster, the founding one first."""
 
     def holds(self, x: float, y: float) -> bool:
         """Is a cube seen at (x, y) part of the own cluster, to be left where it is (6.2.5)?
@@ -74,6 +79,8 @@ class ClusterPoint:
         """Make global point (gx, gy) the new origin of a new cluster point."""
         await self._rebase(d, sir, gx, gy)
         self.known, self.density, self.adopted_at = True, density_value, founded_at
+        self.readings.clear()
+        self.readings.append(density_value)
         if radius is not None:
             self.measured(radius)
 
@@ -84,6 +91,18 @@ class ClusterPoint:
         await sir.poll()
         sir.rebased()
         d.telemetry.set_cluster_point((0.0, 0.0))  # the origin of the re-based frame
+
+    def remeasured(self, value: float) -> None:
+        """A new density reading of the own cluster (6.2.2): the density is the mean of the
+        latest OWN_READINGS.
+
+        One reading varies with the spot it is taken from: in seed 1 (91e0ac3) one cluster
+        read 0.45 to 0.70 from its rim and another robot once read it at 1.93.  Kept as the
+        density until the robot's next delivery, such an outlier let no other cluster be
+        taken (6.2.3 step 3): all six robots held the cluster of 12 while a rival of 15
+        stood, and the run ended 15 + 15."""
+        self.readings.append(value)
+        self.density = sum(self.readings) / len(self.readings)
 
     def measured(self, spread: float) -> None:
         self.radius = max(MIN_RADIUS_M, spread)

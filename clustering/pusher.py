@@ -43,6 +43,9 @@ from robotics.runtime import Devices
 log = logging.getLogger("swarm.robot")
 APPROACH_M = 0.30
 """The fixed distance of step 2, from which every density estimate is taken (6.2.2)."""
+APPROACH_TOLERANCE_M = 0.06
+"""A density reading counts only from this near the fixed distance (6.2.2: "the density
+is highly dependent on the distance from the cubes")."""
 APPROACH_LEG_M = 0.25
 APPROACH_LEGS = 6
 """Legs of the approach: enough for a cube seen at the far end of the camera's range."""
@@ -117,15 +120,17 @@ class Pusher(Behavior):
         if cube is None:
             return Result.GAVE_UP
         scan = await scan_density(self.d, self.sir)  # step 3
+        fixed = self._at_fixed_distance(cube)
         log.debug(
-            "robot %d: cube at (%.2f, %.2f), density here %.3f, own %.3f",
+            "robot %d: cube at (%.2f, %.2f), density here %.3f%s, own %.3f",
             self.d.robot_id,
             cube.x,
             cube.y,
             scan.density,
+            "" if fixed else " (not from the fixed distance)",
             self.cluster.density,
         )
-        if self.cluster.takes(scan.density):
+        if fixed and self.cluster.takes(scan.density):
             gx, gy = scan.centre or (cube.x, cube.y)
             await self.cluster.adopt(
                 self.d, self.sir, gx, gy, scan.density, self.d.timer.now(), scan.spread
@@ -154,6 +159,9 @@ class Pusher(Behavior):
                 return outcome
         return await self._push(cube)  # step 9
 
+    def _at_fixed_distance(self, cube: CubeEstimate) -> bool:
+        return abs(self.sir.pose.distance(cube.x, cube.y) - APPROACH_M) <= APPROACH_TOLERANCE_M
+
     async def _face(self, x: float, y: float) -> motion.Outcome:
         return await motion.turn(self.d, self.sir, self.sir.pose.bearing_deg(x, y))
 
@@ -180,7 +188,7 @@ class Pusher(Behavior):
             if found is None:
                 return None
             cube = found
-            if abs(self.sir.pose.distance(cube.x, cube.y) - APPROACH_M) <= 0.06:
+            if self._at_fixed_distance(cube):
                 return cube
         return cube
 
@@ -501,12 +509,20 @@ class Pusher(Behavior):
         await self._face(0.0, 0.0)
         nearest = await self._relocate()
         if nearest is not None:
-            await self._approach(nearest)
+            nearest = await self._approach(nearest)
         scan = await scan_density(d, sir)
+        fixed = nearest is not None and self._at_fixed_distance(nearest)
+        log.debug(
+            "robot %d: own cluster read %.3f%s",
+            d.robot_id,
+            scan.density,
+            "" if fixed else ", not from the fixed distance: not counted",
+        )
         moved = (0.0, 0.0)
         if scan.density > 0:
-            self.cluster.density = scan.density
-            self.status.density = scan.density
+            if fixed:
+                self.cluster.remeasured(scan.density)
+                self.status.density = self.cluster.density
             if scan.centre is not None and math.hypot(*scan.centre) < 0.3:
                 self.cluster.measured(scan.spread)
                 moved = await self.cluster.shift(d, sir, *scan.centre)

@@ -10,7 +10,7 @@ import pytest
 
 from clustering import motion
 from clustering.behavior import Behavior, Result, Status
-from clustering.cluster import ClusterPoint, angle_at_cube_deg
+from clustering.cluster import OWN_READINGS, ClusterPoint, angle_at_cube_deg
 from clustering.commander import Commander
 from clustering.explorer import TURN_STEP_DEG, Avoider, Explorer, crossing_cycle
 from clustering.implicit import transition
@@ -19,7 +19,7 @@ from clustering.pusher import Pusher
 from clustering.sir import BACKING_CLEAR_M, MEMORY_S, SIR, CubeEstimate, Pose2
 from clustering.vision import default_tables
 from robotics.drive import DriveState
-from tests.clustering.lockstep import lockstep_sir, run_pusher
+from tests.clustering.lockstep import cluster_at, lockstep_sir, run_pusher
 from tests.helpers import RunningWorld
 from world.model import NoiseModel, Pose, Scenario
 
@@ -142,8 +142,11 @@ async def test_adopting_a_cluster_point_rebases_the_frame(world_factory, robot_f
     )
     local = (c * dx + s * dy, -s * dx + c * dy)  # arena offset turned into the own frame
     gx, gy = start.x + local[0], start.y + local[1]
+    cluster.remeasured(0.9)
     await cluster.adopt(devices, sir, gx, gy, 0.5, founded_at=devices.timer.now())
     assert cluster.known and cluster.density == 0.5
+    cluster.remeasured(0.7)
+    assert cluster.density == pytest.approx(0.6)  # readings of the old point are gone
     pose = sir.pose
     # The cluster point is now the origin, and it is where the point really is.
     assert pose.distance(0.0, 0.0) == pytest.approx(math.hypot(dx, dy), abs=1e-6)
@@ -163,6 +166,41 @@ async def test_a_denser_spot_replaces_the_point_in_case_0_but_not_under_the_age_
     _, devices, sir, sir_task = await lockstep_sir(world_factory, robot_factory, group, start)
     result = await run_pusher(devices, sir, sir_task, start, (0.5, 0.4), cluster_type, 1e-3)
     assert (result is Result.NEW_CLUSTER) is adopts
+
+
+@pytest.mark.parametrize("blocked_behind", [False, True])
+async def test_a_density_read_off_the_fixed_distance_adopts_nothing(  # type: ignore[no-untyped-def]
+    world_factory, robot_factory, blocked_behind: bool
+) -> None:
+    """6.2.2: the density is read from one fixed distance, as it depends strongly on it.  A
+    robot 0.2 m from nine cubes backs off to 0.3 m and takes the spot; one that cannot back
+    off (a cube it saw is right behind it) reads the spot denser, and takes nothing."""
+    group = tuple(Pose(1.2 + 0.06 * i, 1.0 + 0.06 * j, 0.0) for i in range(3) for j in (-1, 0, 1))
+    start = (1.0, 1.0, 0.0)
+    _, devices, sir, sir_task = await lockstep_sir(world_factory, robot_factory, group, start)
+    try:
+        cluster = await cluster_at(devices, sir, start, (0.5, 0.4), ClusterPoint, 1e-3)
+        if blocked_behind:
+            x, y = sir.pose.to_global(-0.1, 0.0)
+            sir.seen.append(CubeEstimate(x, y, devices.timer.now(), 0.1, 0))
+        assert await sir.look() is not None
+        pusher = Pusher(devices, sir, cluster, Status(1, "implicit"), np.random.default_rng(1))
+        result = await pusher.run()
+    finally:
+        sir_task.cancel()
+    assert (result is Result.NEW_CLUSTER) is not blocked_behind
+
+
+def test_the_own_density_is_the_mean_of_its_latest_readings() -> None:
+    """One reading of the own cluster from a lucky spot must not keep every other cluster
+    out (seed 1 on 91e0ac3: a reading of 1.93 where others read 0.45 to 0.70)."""
+    cluster = ClusterPoint(known=True, density=0.6)
+    cluster.readings.append(0.6)
+    cluster.remeasured(1.8)
+    assert cluster.density == pytest.approx(1.2)
+    for _ in range(OWN_READINGS):
+        cluster.remeasured(0.5)
+    assert cluster.density == pytest.approx(0.5)  # the outlier is forgotten
 
 
 async def test_a_cube_looked_for_again_is_not_taken_for_another_far_off(  # type: ignore[no-untyped-def]
