@@ -97,10 +97,10 @@ class ClusterPoint:
         latest OWN_READINGS.
 
         One reading varies with the spot it is taken from: in seed 1 (91e0ac3) one cluster
-        read 0.45 to 0.70 from its rim and another robot once read it at 1.93.  Kept as the
-        density until the robot's next delivery, such an outlier let no other cluster be
-        taken (6.2.3 step 3): all six robots held the cluster of 12 while a rival of 15
-        stood, and the run ended 15 + 15."""
+        read 0.45 to 0.70 from its rim, and one robot's scan after a delivery read it at
+        1.93.  Kept as the density until the robot's next delivery, such an outlier let no
+        other cluster be taken (6.2.3 step 3): all six robots held the cluster of 12 while
+        a rival of 15 stood, and the run ended 15 + 15."""
         self.readings.append(value)
         self.density = sum(self.readings) / len(self.readings)
 

@@ -5,7 +5,8 @@ Steps, as numbered in the thesis:
 2. move to a fixed distance from the cube;
 3. estimate the density there, and if this spot is denser than the own cluster point,
    adopt it as the new cluster point and abort the approach (`ClusterPoint.takes`; the
-   age rule keeps its first point instead);
+   age rule keeps its first point instead); a reading taken elsewhere than at that fixed
+   distance counts for nothing (6.2.2);
 4. if the angle between the lines robot-cube and cube-cluster point is below 60 degrees,
    go straight for the cube and push;
 5. otherwise move closer, to about one robot length;
