@@ -27,6 +27,7 @@ from robotics.autoid import AutoId, run_with_auto_id
 from robotics.errors import IdInUse, RegistrationError, ZenohUnreachable
 from robotics.radio import Radio, RadioConfig, add_radio_arguments
 from robotics.runtime import CONNECT_TIMEOUT_S, Devices, RobotOptions, run_robot, until_world
+from robotics.simlog import SimTime
 from world import net
 from world.argtypes import non_negative
 from world.errors import PayloadError
@@ -211,8 +212,11 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     label = "auto" if args.id is None else args.id
     logging.basicConfig(
-        level=args.log_level, format=f"%(asctime)s robot {label} %(levelname)s %(message)s"
+        level=args.log_level,
+        format=f"%(asctime)s robot {label} t=%(sim_t)s %(levelname)s %(message)s",
     )
+    for handler in logging.getLogger().handlers:
+        handler.addFilter(SimTime())
     opts = RobotOptions(
         robot_id=0 if args.id is None else args.id,
         world=args.world,

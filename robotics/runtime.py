@@ -21,6 +21,7 @@ from typing import Any
 
 import zenoh
 
+from robotics import simlog
 from robotics.autoid import AutoId
 from robotics.camera import Camera
 from robotics.drive import Drive
@@ -118,6 +119,7 @@ async def open_devices(opts: RobotOptions) -> AsyncIterator[Devices]:
         timer = Timer(session, link)
         timer.declare()
         stack.callback(timer.close)
+        simlog.CURRENT.set(timer)
         radio = Radio(session, keys, opts.robot_id, timer, opts.radio)
         radio.declare()
         stack.callback(radio.close)
