@@ -12,6 +12,7 @@ import contextlib
 import importlib.util
 import json
 import socket
+import sys
 import time
 import uuid
 from collections.abc import AsyncIterator, Callable
@@ -33,10 +34,16 @@ BENCHMARKS = Path(__file__).parent.parent / "benchmarks"
 
 
 def benchmark_script(name: str) -> ModuleType:
-    """A script of `benchmarks/` (not a package) loaded as a module, to test its parts."""
-    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+    """A script of `benchmarks/` (not a package) loaded as a module, to test its parts.
+
+    It is registered in `sys.modules` as `benchmarks_<name>`, since dataclasses look their
+    module up there.
+    """
+    key = f"benchmarks_{name}"
+    spec = importlib.util.spec_from_file_location(key, BENCHMARKS / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    sys.modules[key] = module
     spec.loader.exec_module(module)
     return module
 
