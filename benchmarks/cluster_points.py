@@ -12,8 +12,8 @@ an observer's analysis of ground truth; no robot sees any of it.
 `--summary` prints one line per recording instead: when all live robots' points (or at
 least `--quorum` of them) first agreed, from when they agreed to the end, the share of
 the run after the first agreement that they agreed, and when the largest cluster first
-held half the cubes and all but one.  That is the time to a common cluster point that thesis 6.2.4
-expects communication to shorten.
+held half the cubes and all but one.  The first columns are the time to a common cluster
+point that thesis 6.2.4 expects communication to shorten.
 
     python benchmarks/cluster_points.py run.mcap [--every 300] [--agree 0.3]
     python benchmarks/cluster_points.py --summary [--quorum 5] run1.mcap run2.mcap ...
@@ -76,10 +76,10 @@ def jumps(tracks: dict[int, list[Point]], radius: float) -> dict[int, int]:
 
 @dataclass(frozen=True)
 class Common:
-    """When a run's robots held one common cluster point (all within `--agree` m)."""
+    """When a run's robots held one common cluster point (as `common` counts agreement)."""
 
     first: float | None
-    """The first truth at which all live robots' points agreed."""
+    """The first truth at which the live robots' points agreed."""
     settled: float | None
     """From this truth to the end they agreed; None if they did not agree at the end."""
     share: float
