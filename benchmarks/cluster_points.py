@@ -32,7 +32,7 @@ import numpy as np
 
 from viewer.errors import RecordingError
 from viewer.recording import Recording
-from world.metrics import clusters, link_distance_for
+from world.metrics import ClusterStats, clusters, link_distance_for
 
 Point = tuple[float, float]
 MIN_CLUSTER = 3
@@ -54,10 +54,16 @@ def agreeing(places: list[Point], radius: float) -> int:
     return max((sum(math.dist(p, q) <= radius for q in places) for p in places), default=0)
 
 
+def cube_stats(truth: dict[str, Any]) -> tuple[np.ndarray, ClusterStats]:
+    """The cubes' (x, y) in one truth, and their clusters as the world's metrics count them."""
+    xy = np.array([(x, y) for x, y, _ in truth["cubes"]], dtype=float).reshape(-1, 2)
+    return xy, clusters(xy, link_distance_for(truth["cube_size"]))
+
+
 def cube_clusters(truth: dict[str, Any]) -> list[tuple[int, Point]]:
     """(size, centre) of each cluster of at least MIN_CLUSTER cubes, largest first."""
-    xy = np.array([(x, y) for x, y, _ in truth["cubes"]], dtype=float).reshape(-1, 2)
-    labels = np.array(clusters(xy, link_distance_for(truth["cube_size"])).labels, dtype=int)
+    xy, stats = cube_stats(truth)
+    labels = np.array(stats.labels, dtype=int)
     found = []
     for label in set(labels.tolist()):
         members = xy[labels == label]
@@ -114,8 +120,7 @@ def reached(rec: Recording, sizes: list[int]) -> list[float | None]:
     """For each size, the first truth at which the largest cluster of cubes had that many."""
     first: list[float | None] = [None] * len(sizes)
     for t, truth in rec.truths:
-        xy = np.array([(x, y) for x, y, _ in truth["cubes"]], dtype=float).reshape(-1, 2)
-        largest = clusters(xy, link_distance_for(truth["cube_size"])).largest
+        largest = cube_stats(truth)[1].largest
         first = [t if f is None and largest >= n else f for f, n in zip(first, sizes, strict=True)]
     return first
 
