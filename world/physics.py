@@ -8,11 +8,15 @@ a cube but not a wall; for a cube it is Coulomb friction, mu * m * g.
 
 Wheels grip far harder across the heading than along it: along it only the drive force
 moves the robot, across it the tyres must slide on the floor.  The pivot joint's limit is
-the same in every direction, so each substep also takes the sideways slip off a robot's
-velocity, up to the rest of its tyres' friction (`RobotBody.hold_sideways`).  Without it
-one robot shoved another sideways at 2 N, a motion the shoved robot's wheels never
-measured: its dead reckoning drifted half a metre and its cluster point went behind a
-wall (docs/decisions.md, "Wheels do not slide sideways").
+the same in every direction, so a groove joint along the heading adds the rest of the
+tyres' friction across it (`RobotBody.grip`).  Without it one robot shoved another
+sideways at 2 N, a motion the shoved robot's wheels never measured (docs/decisions.md,
+"Wheels do not slide sideways").
+
+The per-body work of a step runs inside pymunk (the joints above) or as whole arrays
+(`Arena._contain` reads every body through `pymunk.batch`), and bodies at rest sleep:
+pymunk skips a sleeping cube until something touches it (docs/decisions.md, "The cost
+of a physics step").
 """
 
 from __future__ import annotations
@@ -20,7 +24,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import pymunk
+import pymunk.batch
 
 from world.model import Pose, RobotModel, Scenario
 
@@ -29,6 +35,11 @@ CUBE_FRICTION_MU = 0.5
 ROBOT_FLOOR_MU = 0.8
 WALL_RADIUS = 0.05
 SUBSTEPS = 4
+SLEEP_AFTER_S = 0.5
+"""A body slower than IDLE_SPEED_MPS for this long sleeps until something touches it."""
+IDLE_SPEED_MPS = 1e-3
+GROOVE_HALF_M = 1e3
+"""Half length of a robot's grip groove: far longer than any arena, so it never ends."""
 CAT_WALL, CAT_CUBE, CAT_ROBOT = 0b001, 0b010, 0b100
 
 
@@ -41,11 +52,19 @@ class RobotBody:
     shape: pymunk.Circle
     pivot: pymunk.PivotJoint
     gear: pymunk.GearJoint
+    grip: pymunk.GrooveJoint
+    """Across the heading only: the tyres' friction beyond the pivot's limit, so a robot
+    slides sideways only when pushed harder than mu * m * g."""
     model: RobotModel
 
     def drive(self, v: float, w: float) -> None:
-        """Ask the wheels for forward speed v (m/s) and turn rate w (rad/s)."""
+        """Ask the wheels for forward speed v (m/s) and turn rate w (rad/s).
+
+        The control body is put back on the robot's pose first: the grip's groove runs
+        through it along the heading."""
         heading = self.body.angle
+        self.control.position = self.body.position
+        self.control.angle = heading
         self.control.velocity = (v * math.cos(heading), v * math.sin(heading))
         self.control.angular_velocity = w
 
@@ -53,21 +72,7 @@ class RobotBody:
         """Wheel force: the drive force when alive, floor friction when inert."""
         self.pivot.max_force = force
         self.gear.max_force = force * self.model.radius_m
-
-    def hold_sideways(self, dt: float) -> None:
-        """Take the sideways slip off the body's velocity, as far as the tyres' friction
-        beyond the pivot's own limit can in `dt`: a robot slides sideways only when pushed
-        harder than mu * m * g."""
-        extra = ROBOT_FLOOR_MU * self.model.mass_kg * GRAVITY - self.pivot.max_force
-        if extra <= 0.0:
-            return
-        heading = self.body.angle
-        nx, ny = -math.sin(heading), math.cos(heading)
-        vx, vy = self.body.velocity
-        slip = vx * nx + vy * ny
-        limit = extra * dt / self.model.mass_kg
-        held = max(-limit, min(limit, slip))
-        self.body.velocity = (vx - held * nx, vy - held * ny)
+        self.grip.max_force = max(0.0, ROBOT_FLOOR_MU * self.model.mass_kg * GRAVITY - force)
 
     @property
     def forward_speed(self) -> float:
@@ -83,10 +88,17 @@ class Arena:
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
         self.space.iterations = 20
+        self.space.sleep_time_threshold = SLEEP_AFTER_S
+        self.space.idle_speed_threshold = IDLE_SPEED_MPS
         self.static = self.space.static_body
         self.cubes: list[pymunk.Body] = []
         self._cube_joints: dict[pymunk.Body, tuple[pymunk.Constraint, pymunk.Constraint]] = {}
         self.robots: dict[int, RobotBody] = {}
+        self._margins: dict[int, tuple[pymunk.Body, float]] = {}
+        """Per pymunk body id, the body and how far its centre must stay off the walls."""
+        self._batch = pymunk.batch.Buffer()
+        self._order: tuple[np.ndarray, np.ndarray] | None = None
+        """`_margins_in_order`'s cache: body ids in batch order and their margins."""
         self._build_walls()
         for pose in scenario.cubes:
             self.add_cube(pose)
@@ -122,10 +134,14 @@ class Arena:
         self.space.add(body, shape, pivot, gear)
         self.cubes.append(body)
         self._cube_joints[body] = (pivot, gear)
+        self._margins[body.id] = (body, size / 2)
+        self._order = None
         return body
 
     def remove_cube(self, index: int) -> None:
         body = self.cubes.pop(index)
+        del self._margins[body.id]
+        self._order = None
         self.space.remove(body, *body.shapes, *self._cube_joints.pop(body))
 
     def add_robot(self, robot_id: int, pose: Pose, model: RobotModel) -> RobotBody:
@@ -144,15 +160,21 @@ class Arena:
         pivot.max_bias = 0
         gear = pymunk.GearJoint(control, body, 0.0, 1.0)
         gear.max_bias = 0
-        self.space.add(body, shape, control, pivot, gear)
-        robot = RobotBody(body, control, shape, pivot, gear, model)
+        grip = pymunk.GrooveJoint(control, body, (-GROOVE_HALF_M, 0), (GROOVE_HALF_M, 0), (0, 0))
+        grip.max_bias = 0
+        self.space.add(body, shape, control, pivot, gear, grip)
+        robot = RobotBody(body, control, shape, pivot, gear, grip, model)
         robot.set_traction(model.drive_force_n)
         self.robots[robot_id] = robot
+        self._margins[body.id] = (body, model.radius_m)
+        self._order = None
         return robot
 
     def remove_robot(self, robot_id: int) -> None:
         r = self.robots.pop(robot_id)
-        self.space.remove(r.body, r.shape, r.control, r.pivot, r.gear)
+        del self._margins[r.body.id]
+        self._order = None
+        self.space.remove(r.body, r.shape, r.control, r.pivot, r.gear, r.grip)
 
     def make_inert(self, robot_id: int) -> None:
         """A dead robot: motors off, it stays where it died and only floor friction holds it."""
@@ -171,25 +193,40 @@ class Arena:
         """Advance dt seconds in fixed substeps, then keep every body inside the arena."""
         sub = dt / SUBSTEPS
         for _ in range(SUBSTEPS):
-            for robot in self.robots.values():
-                robot.hold_sideways(sub)
             self.space.step(sub)
         self._contain()
 
     def _contain(self) -> None:
-        """Last line of defence: no speed ever tunnels a body through the border walls."""
-        w, h = self.scenario.width, self.scenario.height
-        half = self.scenario.cube_size / 2
-        bodies = [(b, half) for b in self.cubes]
-        bodies += [(r.body, r.model.radius_m) for r in self.robots.values()]
-        for body, margin in bodies:
+        """Last line of defence: no speed ever tunnels a body through the border walls.
+
+        Every body is read at once through `pymunk.batch`; only a body that is out is
+        written (writing a body wakes it)."""
+        fields = pymunk.batch.BodyFields.BODY_ID | pymunk.batch.BodyFields.POSITION
+        self._batch.clear()
+        pymunk.batch.get_space_bodies(self.space, fields, self._batch)
+        ids = np.frombuffer(self._batch.int_buf(), dtype=np.int64)
+        xy = np.frombuffer(self._batch.float_buf(), dtype=np.float64).reshape(-1, 2)
+        margin = self._margins_in_order(ids)
+        size = np.array([self.scenario.width, self.scenario.height])
+        for index in np.flatnonzero(np.any((xy < margin) | (xy > size - margin), axis=1)):
+            body, m = self._margins[int(ids[index])]
             x, y = body.position
-            cx = min(max(x, margin), w - margin)
-            cy = min(max(y, margin), h - margin)
-            if (cx, cy) != (x, y):
-                body.position = (cx, cy)
-                vx, vy = body.velocity
-                body.velocity = (0.0 if cx != x else vx, 0.0 if cy != y else vy)
+            cx = min(max(x, m), size[0] - m)
+            cy = min(max(y, m), size[1] - m)
+            body.position = (cx, cy)
+            vx, vy = body.velocity
+            body.velocity = (0.0 if cx != x else vx, 0.0 if cy != y else vy)
+
+    def _margins_in_order(self, ids: np.ndarray) -> np.ndarray:
+        """(N, 1) margins of the bodies `ids`, in pymunk's iteration order.
+
+        The order changes only when a body comes, goes, sleeps or wakes, so the column is
+        rebuilt only then.  Bodies kept in no table (control bodies) get 0, which never
+        flags them."""
+        if self._order is None or not np.array_equal(self._order[0], ids):
+            column = [self._margins.get(int(i), (None, 0.0))[1] for i in ids]
+            self._order = (ids.copy(), np.array(column, dtype=np.float64).reshape(-1, 1))
+        return self._order[1]
 
     def cube_poses(self) -> list[Pose]:
         return [Pose(b.position.x, b.position.y, b.angle) for b in self.cubes]

@@ -137,7 +137,6 @@ class Simulation:
                 body.drive(*rec.controller.command(dt))
             else:
                 body.drive(0.0, 0.0)
-            body.control.position = body.body.position
         self.arena.step(dt)
         for rid, rec in self.robots.items():
             if rec.status == ALIVE:
