@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 from robotics.link import WorldLink
+from robotics.sensed import DriveFields, parse_drive
 from robotics.timer import Timer
 
 POLL_S = 0.05
@@ -27,6 +28,11 @@ class DriveState:
     y: float
     theta_deg: float
 
+    @staticmethod
+    def of(d: DriveFields) -> DriveState:
+        x, y, th = d.pose
+        return DriveState(d.t, d.done, d.remaining, d.stalled, x, y, math.degrees(th))
+
 
 class Drive:
     def __init__(self, link: WorldLink, timer: Timer) -> None:
@@ -37,11 +43,9 @@ class Drive:
         reply = await self.link.request(
             self.link.keys.drive(self.link.robot_id), {"cmd": cmd, **fields}
         )
-        d = reply.data
-        x, y, th = d["pose"]
-        self.last = DriveState(
-            d["t"], d["done"], d["remaining"], d["stalled"], x, y, math.degrees(th)
-        )
+        drive = parse_drive(reply.data)
+        self.link.note_drive(drive)
+        self.last = DriveState.of(drive)
         return self.last
 
     async def set_speed(self, v: float, omega_deg: float) -> DriveState:
@@ -68,7 +72,12 @@ class Drive:
         return await self._cmd("stop")
 
     async def state(self) -> DriveState:
-        return await self._cmd("state")
+        """The drive state now: this lockstep round's reading, else asked of the world."""
+        sensed = self.link.sensed()
+        if sensed is None:
+            return await self._cmd("state")
+        self.last = DriveState.of(sensed.drive)
+        return self.last
 
     async def done(self) -> bool:
         return (await self.state()).done
@@ -99,5 +108,8 @@ class Drive:
 
     async def compass(self) -> float:
         """Magnetic compass heading in degrees (world-fixed, noisy)."""
+        sensed = self.link.sensed()
+        if sensed is not None:
+            return math.degrees(sensed.compass)
         reply = await self.link.request(self.link.keys.sensor(self.link.robot_id, "compass"))
         return math.degrees(reply.data["heading"])

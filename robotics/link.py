@@ -21,6 +21,7 @@ from typing import Any
 import zenoh
 
 from robotics.errors import IdInUse, RegistrationError, WorldUnavailable
+from robotics.sensed import DriveFields, Sensed
 from world.errors import PayloadError
 from world.net import liveliness_get, query, to_loop
 from world.protocol import Keys, dumps, get_str, loads
@@ -78,6 +79,8 @@ class WorldLink:
         self._scope: contextvars.ContextVar[int | None] = contextvars.ContextVar(
             f"outages_at_behaviour_start_{robot_id}", default=None
         )
+        self._sensed: tuple[str, Sensed] | None = None
+        """The reading that came with the current lockstep tick, and the world run it is of."""
 
     # lifecycle ---------------------------------------------------------------------------------
     async def ensure_id_free(self) -> None:
@@ -190,14 +193,37 @@ class WorldLink:
         finally:
             self._scope.reset(token)
 
+    # this round's reading ---------------------------------------------------------------------
+    def on_tick(self, instance: str, sensed: Sensed | None) -> None:
+        """The Timer hands over each tick's reading; a tick without one ends the last."""
+        self._sensed = None if sensed is None else (instance, sensed)
+
+    def sensed(self) -> Sensed | None:
+        """The reading of this lockstep round, or None when a device must query the world.
+
+        Raises WorldUnavailable as a request would, so a device that reads it still notices
+        that the world has gone."""
+        self._check_available()
+        if self._sensed is None or self._sensed[0] != self.instance:
+            return None
+        return self._sensed[1]
+
+    def note_drive(self, drive: DriveFields) -> None:
+        """A drive reply of this round replaces the round's drive state (a command changed it)."""
+        if self._sensed is not None and self._sensed[1].t == drive.t:
+            self._sensed = (self._sensed[0], self._sensed[1].with_drive(drive))
+
     # requests ----------------------------------------------------------------------------------
-    async def request(self, key: str, fields: dict[str, Any] | None = None) -> Reply:
-        """An authenticated query; raises WorldUnavailable if the world is gone or silent."""
+    def _check_available(self) -> None:
         if not self.world_up.is_set() or not self.registered.is_set():
             raise WorldUnavailable("the world server is not available")
         since = self._scope.get()
         if since is not None and since != self.outages:
             raise WorldUnavailable("the world went away during this behaviour; it starts over")
+
+    async def request(self, key: str, fields: dict[str, Any] | None = None) -> Reply:
+        """An authenticated query; raises WorldUnavailable if the world is gone or silent."""
+        self._check_available()
         payload = dumps({"secret": self.secret, **(fields or {})})
         replies = await self._raw(key, payload)
         if not replies:

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from robotics.drive import DriveState
 from robotics.link import WorldLink
+from robotics.sensed import Sensed, parse_sensed
 
 
 @dataclass(frozen=True)
@@ -27,13 +27,15 @@ class PSDs:
 
     async def read(self) -> PsdReading:
         """Distances in metres; a free sensor reads its maximum range."""
-        d = (await self.link.request(self.link.keys.sensor(self.link.robot_id, "psd"))).data
-        return PsdReading(d["front"], d["left"], d["right"], d["t"])
+        return (await self.read_with_drive())[0]
 
     async def read_with_drive(self) -> tuple[PsdReading, DriveState]:
-        """The PSDs and the drive state in one round trip, as SIR polls both every cycle."""
-        d = (await self.link.request(self.link.keys.sensor(self.link.robot_id, "state"))).data
-        p = d["psd"]
-        x, y, th = d["pose"]
-        drive = DriveState(d["t"], d["done"], d["remaining"], d["stalled"], x, y, math.degrees(th))
-        return PsdReading(p["front"], p["left"], p["right"], d["t"]), drive
+        """The PSDs and the drive state together, as SIR polls both every cycle: this
+        lockstep round's reading, else one round trip to the world."""
+        sensed = self.link.sensed() or await self._query()
+        front, left, right = sensed.psd
+        return PsdReading(front, left, right, sensed.t), DriveState.of(sensed.drive)
+
+    async def _query(self) -> Sensed:
+        reply = await self.link.request(self.link.keys.sensor(self.link.robot_id, "state"))
+        return parse_sensed(reply.data)

@@ -27,6 +27,7 @@ from typing import Any
 import zenoh
 
 from robotics.link import WorldLink
+from robotics.sensed import Sensed, parse_sensed
 from world.errors import PayloadError
 from world.guard import Rejections
 from world.net import to_loop
@@ -74,7 +75,7 @@ class Timer:
     def declare(self) -> None:
         loop = asyncio.get_running_loop()
         self._sub = self.session.declare_subscriber(
-            self.link.keys.clock, to_loop(loop, self._on_clock)
+            self.link.keys.tick(self.link.robot_id), to_loop(loop, self._on_clock)
         )
 
     def close(self) -> None:
@@ -189,6 +190,9 @@ class Timer:
             dt = get_float(msg, "dt", lo=1e-4, hi=1.0, default=0.01)
             paused = bool(msg.get("paused", False))
             instance = get_str(msg, "instance", max_len=64)
+            sensed: Sensed | None = None
+            if mode == "lockstep" and "state" in msg:
+                sensed = parse_sensed(msg["state"])
         except (PayloadError, json.JSONDecodeError) as exc:
             self._rejections.reject("clock", str(exc))
             return
@@ -202,6 +206,7 @@ class Timer:
         self.dt = dt
         self._wall_at_tick = time.monotonic()
         self._clock_instance = instance
+        self.link.on_tick(instance, sensed)
         self.started.set()
         self._clocked.set()
         self._wake_due()

@@ -88,6 +88,10 @@ class Keys:
     def sensor(self, robot_id: int | str, name: str) -> str:
         return f"{self.robot(robot_id)}/sensor/{name}"
 
+    def tick(self, robot_id: int | str) -> str:
+        """World to one robot: its clock tick, in lockstep with its polled sensor state."""
+        return f"{self.robot(robot_id)}/tick"
+
     def ack(self, robot_id: int | str) -> str:
         return f"{self.robot(robot_id)}/ack"
 

@@ -42,6 +42,8 @@ CAMERA_VIEW_FRAMES = 16
 """Latest camera frames kept per robot for `observe/camera/<id>` (never rendered for it)."""
 CAMERA_VIEW_RATE = 30.0
 """`observe/camera/*` queries per wall second, all observers together."""
+TICK_WALL_S = 0.05
+"""In realtime, a robot's tick (time only) is sent at most this often in wall seconds."""
 Tap = Callable[[str, dict[str, Any]], None]
 """An in-process observer (a recorder): called with ("truth" | "metrics" | "event", message)."""
 
@@ -97,6 +99,9 @@ class WorldServer:
         self._removals: dict[int, asyncio.TimerHandle] = {}
         self._claims: dict[int, str] = {}
         """Per robot id, the `claim` of the process that last registered it (see register)."""
+        self._last_ticks = -math.inf
+        self._last_setting: tuple[bool, float] | None = None
+        """(paused, speed) of the last realtime ticks: a change is sent at once."""
         self._next_truth = sim.t
         self._next_links = sim.t
         self._next_checkpoint = sim.t + (config.checkpoint_every or math.inf)
@@ -331,21 +336,39 @@ class WorldServer:
                 self.taps.remove(tap)
 
     def _publish_clock(self) -> None:
-        self._pub_clock.put(
-            dumps(
-                {
-                    "v": protocol.PROTOCOL_VERSION,
-                    "instance": self.instance,
-                    "t": self.sim.t,
-                    "seq": self.seq,
-                    "dt": self.sim.dt,
-                    "mode": self.config.mode,
-                    "speed": self.speed,
-                    "paused": not self._unpaused.is_set(),
-                    "wall": time.time(),
-                }
-            )
-        )
+        """The clock for observers, and each live robot its own tick (docs/protocol.md, Clock).
+
+        In lockstep a robot's tick carries the state its SIR polls every round (drive state,
+        PSDs, compass), taken now: a round then costs a robot one message from the world and
+        its ack, instead of a query and reply more.  In realtime, ticks only set the time
+        (at most TICK_WALL_S apart); sensors are queried."""
+        paused = not self._unpaused.is_set()
+        clock: dict[str, Any] = {
+            "v": protocol.PROTOCOL_VERSION,
+            "instance": self.instance,
+            "t": self.sim.t,
+            "seq": self.seq,
+            "dt": self.sim.dt,
+            "mode": self.config.mode,
+            "speed": self.speed,
+            "paused": paused,
+            "wall": time.time(),
+        }
+        self._pub_clock.put(dumps(clock))
+        lockstep = self.config.mode == "lockstep"
+        if not lockstep:
+            now, setting = time.monotonic(), (paused, self.speed)
+            if now - self._last_ticks < TICK_WALL_S and setting == self._last_setting:
+                return
+            self._last_ticks, self._last_setting = now, setting
+        for rid, rec in self.sim.robots.items():
+            if rec.status != ALIVE and rid not in self.live_tokens:
+                continue  # an inert body with a live token still ticks: its robot revives it
+            tick = dict(clock)
+            if lockstep and rid in self._expected:
+                tick["state"] = self._sensed_state(rid)
+            with contextlib.suppress(zenoh.ZError):
+                self.session.put(self.keys.tick(rid), dumps(tick), encoding=JSON)
 
     def _finish(self) -> None:
         self._observe()  # the final state, for observers and recorders
@@ -570,14 +593,14 @@ class WorldServer:
             return {"t": t, "stalled": self.sim.record(rid).controller.stalled}
         if name == "compass":
             return {"t": t, "heading": self.sim.compass(rid)}
+        return self._sensed_state(rid)
+
+    def _sensed_state(self, rid: int) -> dict[str, Any]:
+        """Sensor `state`: the drive state, the PSDs and the compass in one reading."""
         front, left, right = self.sim.psd(rid)
         state = self._drive_state(rid)
-        state.update(
-            {
-                "psd": {"front": front, "left": left, "right": right},
-                "compass": self.sim.compass(rid),
-            }
-        )
+        state["psd"] = {"front": front, "left": left, "right": right}
+        state["compass"] = self.sim.compass(rid)
         return state
 
     def _on_camera_view(self, query: zenoh.Query) -> tuple[bytes, bytes]:

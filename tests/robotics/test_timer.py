@@ -146,6 +146,7 @@ def fake_timer(registered: bool = True) -> tuple[Timer, FakeSession, SimpleNames
         registered=asyncio.Event(),
         in_flight=0,
         idle=asyncio.Event(),
+        on_tick=lambda instance, sensed: None,
     )
     link.idle.set()
     if registered:

@@ -238,7 +238,7 @@ async def test_a_token_the_world_missed_is_found_by_lookup(
     async with asyncio.timeout(WAIT_S):
         while True:
             try:
-                await d.drive.state()
+                await d.drive.stop()  # a request: a state read may come from the tick
                 break
             except WorldUnavailable:
                 await asyncio.sleep(0.1)
