@@ -1,17 +1,20 @@
 """Robot runtime benchmark: memory, start-up latency and lockstep throughput of robot processes.
 
-    python benchmarks/robot_bench.py                     # all figures, a few minutes
-    python benchmarks/robot_bench.py --robots 8 --window 5 --first-psd-runs 3
+    python benchmarks/robot_bench.py                       # all figures, several minutes
+    python benchmarks/robot_bench.py --throughput-only --cases implicit6 --span 20
 
 Figures (each from real `swarm-world` and `swarm-robot` processes on loopback):
   1. VmRSS of one idle robot process (no --autostart), read from /proc once it has a body.
   2. Wall time from just before a robot process is spawned to its first PSD reading: a tiny
      robot program (this file, `--child-first-psd`) prints the wall clock when the reading
      arrives.
-  3. With N robot processes running the wander test controller (`--autostart`) against a
-     lockstep world started with --no-noise: simulated seconds per wall second, measured
-     from the world's clock messages over a fixed wall window after every robot has
-     registered (and a short warm-up), with lockstep rounds per second and stragglers.
+  3. Lockstep throughput of the cases: 6 robots of strategy `implicit` in the 2x2 m,
+     30-cube arena of `swarm-demo`, and 8, 32 and 64 robots of the `wander` test
+     controller (the arena grows with the swarm beyond 16 robots).  Measured over a span
+     of simulated time after a warm-up: simulated seconds per wall second, lockstep rounds
+     per simulated second, and CPU milliseconds per simulated second of the world and of
+     the median robot, read from /proc.  The CPU figures are the ones to compare between
+     runs and machines; wall speed depends on the load, which is printed beside them.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import platform
 import statistics
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,11 +37,14 @@ import zenoh
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from robotics.ctl import admin_patiently  # noqa: E402
 from robotics.launcher import Launcher  # noqa: E402
 from world import net  # noqa: E402
 from world.protocol import Keys, dumps  # noqa: E402
 
 REGISTER_TIMEOUT_S = 300.0
+MEASURE_TIMEOUT_S = 1800.0
+"""Wall seconds a throughput case may take to reach each of its two clock marks."""
 
 
 # the tiny robot program of figure 2 ----------------------------------------------------------
@@ -119,6 +126,11 @@ class Swarm:
                 raise RuntimeError("the world does not answer admin/status")
             await asyncio.sleep(0.1)
 
+    async def admin(self, op: str) -> dict[str, Any]:
+        assert self.session is not None
+        fields = {"token": self.launcher.admin_token}
+        return await admin_patiently(self.session, self.keys, op, fields, 60.0)
+
     async def wait_alive(self, ids: set[int], timeout: float = REGISTER_TIMEOUT_S) -> None:
         deadline = time.monotonic() + timeout
         while True:
@@ -166,105 +178,145 @@ async def first_psd(world_args: list[str], runs: int) -> list[float]:
     return latencies
 
 
-async def throughput(n: int, world_args: list[str], warmup: float, window: float) -> dict[str, Any]:
-    side = 2.0 * max(1.0, math.sqrt(n / 16.0))
-    args = [*world_args, "--arena", f"{side:.1f}x{side:.1f}"]
-    async with Swarm(args) as swarm:
+@dataclass(frozen=True)
+class Case:
+    """One throughput scenario: a swarm of `robots` running `strategy`."""
+
+    strategy: str
+    robots: int
+    cubes: int = 30
+
+    @property
+    def arena(self) -> float:
+        """2 m for up to 16 robots, then the same robot density (a 2 m arena per 16)."""
+        return 2.0 * max(1.0, math.sqrt(self.robots / 16.0))
+
+    @property
+    def name(self) -> str:
+        return f"{self.strategy}{self.robots}"
+
+
+CASES = {
+    c.name: c
+    for c in (Case("implicit", 6), Case("wander", 8), Case("wander", 32), Case("wander", 64))
+}
+
+
+async def throughput(
+    case: Case, seed: int, warmup: float, span: float, extra_world: list[str]
+) -> dict[str, Any]:
+    """Run `case` in lockstep and measure it over `span` simulated seconds after `warmup`.
+
+    The world starts paused, every robot registers, then it runs: CPU seconds (from /proc)
+    and wall time are read when the clock passes `warmup` and again at `warmup + span`."""
+    world_args = [
+        "--arena", f"{case.arena:.1f}x{case.arena:.1f}", "--cubes", str(case.cubes),
+        "--seed", str(seed), "--clock", "lockstep", "--straggler-timeout", "15", "--paused",
+        *extra_world,
+    ]  # fmt: skip
+    async with Swarm(world_args) as swarm:
         t_spawn = time.monotonic()
-        for rid in range(1, n + 1):
-            await swarm.launcher.start_robot(
-                rid, ["--autostart", "--strategy", "wander", "--log-level", "WARNING"]
-            )
-        await swarm.wait_alive(set(range(1, n + 1)))
+        robot_flags = ["--strategy", case.strategy, "--autostart", "--seed", str(seed)]
+        for rid in range(1, case.robots + 1):
+            await swarm.launcher.start_robot(rid, [*robot_flags, "--log-level", "WARNING"])
+        await swarm.wait_alive(set(range(1, case.robots + 1)))
         t_registered = time.monotonic() - t_spawn
         clocks: list[tuple[float, float, int]] = []
-        metrics: list[dict[str, Any]] = []
+        passed = {"warmup": asyncio.Event(), "end": asyncio.Event()}
         loop = asyncio.get_running_loop()
 
         def on_clock(sample: zenoh.Sample) -> None:
             msg = json.loads(sample.payload.to_bytes())
             clocks.append((time.monotonic(), float(msg["t"]), int(msg["seq"])))
+            for name, at in (("warmup", warmup), ("end", warmup + span)):
+                if msg["t"] >= at:
+                    passed[name].set()
 
         assert swarm.session is not None
-        subs = [
-            swarm.session.declare_subscriber(swarm.keys.clock, net.to_loop(loop, on_clock)),
-            swarm.session.declare_subscriber(
-                swarm.keys.metrics,
-                net.to_loop(loop, lambda s: metrics.append(json.loads(s.payload.to_bytes()))),
-            ),
-        ]
-        await asyncio.sleep(warmup)
+        sub = swarm.session.declare_subscriber(swarm.keys.clock, net.to_loop(loop, on_clock))
+        await swarm.admin("resume")
         pids = {name: c.process.pid for name, c in swarm.launcher.children.items()}
-        cpu0 = {name: cpu_s(pid) for name, pid in pids.items()}
-        start, m_start = len(clocks), len(metrics)
-        await asyncio.sleep(window)
-        end = len(clocks)
-        cpu1 = {name: cpu_s(pid) for name, pid in pids.items()}
+        samples = []
+        for name in ("warmup", "end"):
+            async with asyncio.timeout(MEASURE_TIMEOUT_S):
+                await passed[name].wait()
+            wall, t, seq = clocks[-1]
+            samples.append((wall, t, seq, {k: cpu_s(pid) for k, pid in pids.items()}))
+        sub.undeclare()
         status = await swarm.status()
-        for sub in subs:
-            sub.undeclare()
-        if end - start < 2:
-            raise RuntimeError(f"{n} robots: fewer than two clock messages in the window")
-        (w0, t0, q0), (w1, t1, q1) = clocks[start], clocks[end - 1]
-        events = [m.get("straggler_events", 0) for m in metrics]
-        before = events[m_start - 1] if m_start else 0
-        rss = [vm_rss_mib(c.process.pid) for c in swarm.launcher.children.values()]
-        span = w1 - w0
-        world_cpu = (cpu1["world"] - cpu0["world"]) / span
-        robots_cpu = sum(cpu1[k] - cpu0[k] for k in pids if k != "world") / span
+        (w0, t0, q0, c0), (w1, t1, q1, c1) = samples
+        sim = t1 - t0
+        robots = [1000.0 * (c1[k] - c0[k]) / sim for k in pids if k != "world"]
         return {
-            "robots": n,
-            "arena": side,
+            "case": case,
             "registered_s": t_registered,
-            "sim_per_wall": (t1 - t0) / (w1 - w0),
-            "rounds_per_s": (q1 - q0) / (w1 - w0),
-            "ms_per_round": 1000.0 * (w1 - w0) / max(1, q1 - q0),
-            "straggler_events": (events[-1] - before) if events else 0,
+            "sim_per_wall": sim / (w1 - w0),
+            "rounds_per_sim_s": (q1 - q0) / sim,
+            "world_ms": 1000.0 * (c1["world"] - c0["world"]) / sim,
+            "robot_ms": statistics.median(robots),
+            "robots_ms": sum(robots),
             "alive": sum(r["status"] == "alive" for r in status["robots"]),
-            "total_rss_mib": sum(rss),
-            "world_cpu": world_cpu,
-            "robots_cpu": robots_cpu,
+            "stragglers": status.get("stragglers", []),
+            "load": os.getloadavg()[0],
         }
 
 
+def print_throughput_header() -> None:
+    print(
+        f"{'case':>10} {'arena m':>7} {'register s':>10} {'sim s/wall s':>12} "
+        f"{'rounds/sim s':>12} {'world ms/sim s':>14} {'median robot':>12} "
+        f"{'all robots':>10} {'alive':>5} {'load 1min':>9}"
+    )
+
+
+def print_throughput(r: dict[str, Any]) -> None:
+    case = r["case"]
+    print(
+        f"{case.name:>10} {case.arena:>5.1f}^2 {r['registered_s']:>10.1f} "
+        f"{r['sim_per_wall']:>12.2f} {r['rounds_per_sim_s']:>12.1f} {r['world_ms']:>14.1f} "
+        f"{r['robot_ms']:>12.1f} {r['robots_ms']:>10.0f} {r['alive']:>5} {r['load']:>9.1f}",
+        flush=True,
+    )
+
+
 async def bench(args: argparse.Namespace) -> None:
-    world_args = ["--no-noise", "--cubes", str(args.cubes), "--seed", str(args.seed)]
     import importlib.metadata as md
 
     print(
         f"robot runtime benchmark: {os.cpu_count()} CPUs, Python {platform.python_version()}, "
-        f"eclipse-zenoh {md.version('eclipse-zenoh')}, load average at start "
-        f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}"
+        f"eclipse-zenoh {md.version('eclipse-zenoh')}, pymunk {md.version('pymunk')}, "
+        f"load average at start {' '.join(f'{x:.1f}' for x in os.getloadavg())}"
     )
     t_all = time.monotonic()
-    robot_mib, world_mib = await idle_rss(world_args)
-    print(
-        f"idle robot process VmRSS:   {robot_mib:7.1f} MiB   (world process: {world_mib:.1f} MiB)"
-    )
-    lat = await first_psd(world_args, args.first_psd_runs)
-    print(
-        f"spawn to first PSD reading: median {statistics.median(lat):.2f} s, "
-        f"min {min(lat):.2f} s, max {max(lat):.2f} s ({len(lat)} runs)"
-    )
-    print(
-        f"lockstep throughput, wander controller, world --no-noise --cubes {args.cubes}, "
-        f"{args.warmup:.0f} s warm-up, {args.window:.0f} s window:"
-    )
-    header = (
-        f"{'robots':>6} {'arena m':>8} {'register s':>10} {'sim s/wall s':>12} "
-        f"{'rounds/s':>9} {'ms/round':>9} {'stragglers':>10} {'RSS MiB':>8} "
-        f"{'CPU world':>9} {'CPU robots':>10}"
-    )
-    print(header)
-    for n in args.robots:
-        r = await throughput(n, world_args, args.warmup, args.window)
+    world_args = ["--cubes", "30", "--seed", str(args.seed)]
+    if not args.throughput_only:
+        robot_mib, world_mib = await idle_rss(world_args)
         print(
-            f"{r['robots']:>6} {r['arena']:>5.1f}^2 {r['registered_s']:>10.1f} "
-            f"{r['sim_per_wall']:>12.2f} {r['rounds_per_s']:>9.0f} {r['ms_per_round']:>9.2f} "
-            f"{r['straggler_events']:>10} {r['total_rss_mib']:>8.0f} "
-            f"{r['world_cpu']:>9.0%} {r['robots_cpu']:>10.0%}"
+            f"idle robot process VmRSS:   {robot_mib:7.1f} MiB   (world process: {world_mib:.1f} MiB)"
         )
+        lat = await first_psd(world_args, args.first_psd_runs)
+        print(
+            f"spawn to first PSD reading: median {statistics.median(lat):.2f} s, "
+            f"min {min(lat):.2f} s, max {max(lat):.2f} s ({len(lat)} runs)"
+        )
+    print(
+        f"lockstep throughput, world seed {args.seed}, noise on, {args.warmup:.0f} simulated s "
+        f"of warm-up, then {args.span:.0f} simulated s measured; CPU is user + system time "
+        "from /proc, per simulated second (it barely depends on the machine's load, wall "
+        "speed does):"
+    )
+    print_throughput_header()
+    for name in args.cases:
+        print_throughput(await throughput(CASES[name], args.seed, args.warmup, args.span, []))
     print(f"total benchmark wall time: {time.monotonic() - t_all:.0f} s")
+
+
+def case_list(text: str) -> list[str]:
+    names = [v.strip() for v in text.split(",") if v.strip()]
+    unknown = [n for n in names if n not in CASES]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f"cases are {', '.join(CASES)}, not {text!r}")
+    return names
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -273,16 +325,18 @@ def main(argv: list[str] | None = None) -> int:
         return child_first_psd(argv[1:])
     p = argparse.ArgumentParser(prog="robot_bench.py", description=__doc__.split("\n")[0])
     p.add_argument(
-        "--robots",
-        type=lambda s: [int(v) for v in s.split(",")],
-        default=[8, 32, 64],
-        help="comma-separated swarm sizes for the throughput figure (default 8,32,64)",
+        "--cases",
+        type=case_list,
+        default=list(CASES),
+        help=f"comma-separated throughput cases (default {','.join(CASES)})",
     )
-    p.add_argument("--window", type=float, default=10.0, help="measuring window, wall s")
-    p.add_argument("--warmup", type=float, default=2.0, help="wall s after registration")
+    p.add_argument("--warmup", type=float, default=10.0, help="simulated s before measuring")
+    p.add_argument("--span", type=float, default=30.0, help="simulated s measured")
     p.add_argument("--first-psd-runs", type=int, default=5, help="start-up latency samples")
-    p.add_argument("--cubes", type=int, default=30, help="cubes in the arena (default 30)")
-    p.add_argument("--seed", type=int, default=1, help="world seed")
+    p.add_argument("--seed", type=int, default=2, help="world and robot seed (default 2)")
+    p.add_argument(
+        "--throughput-only", action="store_true", help="skip the memory and start-up figures"
+    )
     args = p.parse_args(argv)
     asyncio.run(bench(args))
     return 0
