@@ -3,7 +3,7 @@
 All robot code waits through `Timer.sleep`, in simulated seconds, so one program runs
 unchanged in both clock modes (docs/protocol.md, "Clock"):
 
-- realtime: the world's clock message gives (t, speed); between messages `now()` runs
+- realtime: the robot's tick (`robot/<id>/tick`) gives (t, speed); between ticks `now()` runs
   on at `speed` x wall time, and a sleep is a wall-clock wait for the remaining share.
 - lockstep: time moves only with the world's ticks.  After a tick wakes the sleepers
   that are due, the Timer waits until the robot is *quiescent*: no world request in
@@ -48,7 +48,9 @@ def _ready_callbacks(loop: asyncio.AbstractEventLoop) -> int:
 
 
 class Timer:
-    """Simulated clock of one robot, fed by the world's `clock` messages."""
+    """Simulated clock of one robot, fed by the world's ticks on its own key.
+
+    A lockstep tick also brings the round's sensor reading, handed to the WorldLink."""
 
     def __init__(self, session: zenoh.Session, link: WorldLink) -> None:
         self.session, self.link = session, link

@@ -315,12 +315,19 @@ class WorldServer:
             self._observe()
         if t >= self._next_links - 1e-9:
             self._next_links = t + 1.0 / self.config.links_hz
-            self._pub_links.put(dumps(self.links()))
+            if self._pub_links.matching_status.matching:  # pairwise: only for a listener
+                self._pub_links.put(dumps(self.links()))
         if t >= self._next_checkpoint - 1e-9 and self.config.checkpoint_path:
             self._next_checkpoint = t + (self.config.checkpoint_every or math.inf)
             checkpoint.save(self.sim, self.config.checkpoint_path)
 
     def _observe(self) -> None:
+        watched = (
+            self._pub_truth.matching_status.matching,
+            self._pub_metrics.matching_status.matching,
+        )
+        if not (self.taps or any(watched)):
+            return
         truth, metrics = self.sim.truth(), self.metrics()
         self._pub_truth.put(dumps(truth))
         self._pub_metrics.put(dumps(metrics))
