@@ -246,13 +246,14 @@ async def throughput(
         status = await swarm.status()
         (w0, t0, q0, c0), (w1, t1, q1, c1) = samples
         sim = t1 - t0
-        robots = [1000.0 * (c1[k] - c0[k]) / sim for k in pids if k != "world"]
+        robots = [1000.0 * (c1[k] - c0[k]) / sim for k in pids if k.startswith("robot ")]
         return {
             "case": case,
             "registered_s": t_registered,
             "sim_per_wall": sim / (w1 - w0),
             "rounds_per_sim_s": (q1 - q0) / sim,
             "world_ms": 1000.0 * (c1["world"] - c0["world"]) / sim,
+            "router_ms": 1000.0 * (c1["router"] - c0["router"]) / sim,
             "robot_ms": statistics.median(robots),
             "robots_ms": sum(robots),
             "alive": sum(r["status"] == "alive" for r in status["robots"]),
@@ -264,7 +265,7 @@ async def throughput(
 def print_throughput_header() -> None:
     print(
         f"{'case':>10} {'arena m':>7} {'register s':>10} {'sim s/wall s':>12} "
-        f"{'rounds/sim s':>12} {'world ms/sim s':>14} {'median robot':>12} "
+        f"{'rounds/sim s':>12} {'world ms/sim s':>14} {'median robot':>12} {'router':>6} "
         f"{'all robots':>10} {'alive':>5} {'load 1min':>9}"
     )
 
@@ -274,7 +275,8 @@ def print_throughput(r: dict[str, Any]) -> None:
     print(
         f"{case.name:>10} {case.arena:>5.1f}^2 {r['registered_s']:>10.1f} "
         f"{r['sim_per_wall']:>12.2f} {r['rounds_per_sim_s']:>12.1f} {r['world_ms']:>14.1f} "
-        f"{r['robot_ms']:>12.1f} {r['robots_ms']:>10.0f} {r['alive']:>5} {r['load']:>9.1f}",
+        f"{r['robot_ms']:>12.1f} {r['router_ms']:>6.0f} {r['robots_ms']:>10.0f} {r['alive']:>5} "
+        f"{r['load']:>9.1f}",
         flush=True,
     )
 

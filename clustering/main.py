@@ -135,7 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("DEBUG", "INFO", "WARNING", "ERROR"),
         help="logging threshold (default: INFO)",
     )
-    net.add_arguments(p)
+    # A client: it listens nowhere and routes nothing, so N robots cost N links, not a mesh
+    # of N^2 (docs/decisions.md, "Robots are Zenoh clients").
+    net.add_arguments(p, mode_default="client")
     return p
 
 

@@ -1,4 +1,8 @@
-"""Starting a world and N robots as child processes, and tearing them all down.
+"""Starting a router, a world and N robots as child processes, and tearing them all down.
+
+Every process connects to the router (`swarm-router`), and robots are its Zenoh clients:
+the radio between robots goes on while the world is down (DESIGN rule 2), and N robots
+cost N links rather than a mesh of peers (docs/decisions.md, "Robots are Zenoh clients").
 
 Children are started with `asyncio.create_subprocess_exec` (fork and exec at once: no
 child ever runs Python code inherited from a process holding a Zenoh session).  Their
@@ -25,6 +29,8 @@ from robotics.runtime import PARENT_ENV
 
 log = logging.getLogger("swarm.launch")
 GRACE_S = 5.0
+ROUTER_UP_S = 30.0
+"""Wall seconds the router may take to accept connections."""
 
 
 def free_port() -> int:
@@ -42,9 +48,10 @@ class Child:
 
 @dataclass
 class Launcher:
-    """One local swarm: a world on `port` and robots connected to it."""
+    """One local swarm: a router on `port`, a world and robots connected to it."""
 
     port: int = field(default_factory=free_port)
+    """The router's port on loopback: the one endpoint every process connects to."""
     world_name: str = "default"
     admin_token: str = field(default_factory=lambda: secrets.token_hex(8))
     echo: bool = True
@@ -82,9 +89,32 @@ class Launcher:
         self.children[name] = child
         return child
 
+    async def start_router(self) -> Child:
+        """The router on `endpoint`, once it accepts connections."""
+        child = await self.spawn(
+            "router", "world.router", ["--listen", self.endpoint, "--log-level", "WARNING"]
+        )
+        deadline = asyncio.get_running_loop().time() + ROUTER_UP_S
+        while True:
+            try:
+                _, writer = await asyncio.open_connection("127.0.0.1", self.port)
+            except OSError:
+                if child.process.returncode is not None:
+                    raise RuntimeError("swarm-router exited at start") from None
+                if asyncio.get_running_loop().time() > deadline:
+                    raise RuntimeError(f"swarm-router is not up on {self.endpoint}") from None
+                await asyncio.sleep(0.05)
+                continue
+            writer.close()
+            return child
+
     async def start_world(self, args: Sequence[str] = ()) -> Child:
+        """The world (and the router first, if it is not running yet)."""
+        if "router" not in self.alive():
+            await self.start_router()
+        flags = ["--world", self.world_name, "--connect", self.endpoint]
         return await self.spawn(
-            "world", "world.cli", ["--world", self.world_name, "--listen", self.endpoint, *args]
+            "world", "world.cli", [*flags, "--listen", "tcp/127.0.0.1:0", *args]
         )
 
     async def start_robot(self, robot_id: int, args: Sequence[str] = ()) -> Child:
@@ -117,14 +147,16 @@ class Launcher:
         return [n for n, c in self.children.items() if c.process.returncode is None]
 
     async def shutdown(self) -> None:
-        """SIGTERM robots then the world, SIGKILL whatever is left after the grace period."""
-        robots = [n for n in self.alive() if n != "world"]
+        """SIGTERM robots, then the world, then the router; SIGKILL whatever is left after
+        the grace period."""
+        robots = [n for n in self.alive() if n not in ("world", "router")]
         for name in robots:
             self.signal(name, signal.SIGTERM)
         await asyncio.gather(*(self.wait(n) for n in robots))
-        if "world" in self.alive():
-            self.signal("world", signal.SIGTERM)
-            await self.wait("world")
+        for name in ("world", "router"):
+            if name in self.alive():
+                self.signal(name, signal.SIGTERM)
+                await self.wait(name)
         for name in self.alive():
             log.warning("%s did not stop in %.0f s; killing it", name, GRACE_S)
             self.signal(name, signal.SIGKILL)
@@ -143,7 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robots", type=int, default=4, help="number of robots (default 4)")
     p.add_argument("--strategy", default="wander", help="robot strategy (default wander)")
     p.add_argument(
-        "--port", type=int, default=0, help="world TCP port on 127.0.0.1 (default: a free one)"
+        "--port", type=int, default=0, help="the router's TCP port on 127.0.0.1 (default: a free one)"
     )
     p.add_argument(
         "--world-arg",

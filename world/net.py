@@ -39,6 +39,7 @@ def add_arguments(
     *,
     listen_default: tuple[str, ...] = (),
     connect_default: tuple[str, ...] = (DEFAULT_ENDPOINT,),
+    mode_default: str = "peer",
 ) -> None:
     """The connection flags every entry point shares."""
     g = parser.add_argument_group("network (Eclipse Zenoh)")
@@ -66,9 +67,11 @@ def add_arguments(
         "--mode",
         choices=("peer", "client", "router"),
         default=None,
-        help="Zenoh session mode (default: peer, or the mode of the --zenoh-config file)",
+        help=f"Zenoh session mode (default: {mode_default}, or the mode of the --zenoh-config file)",
     )
-    parser.set_defaults(_listen_default=listen_default, _connect_default=connect_default)
+    parser.set_defaults(
+        _listen_default=listen_default, _connect_default=connect_default, _mode_default=mode_default
+    )
 
 
 def options_from_args(args: Any) -> NetOptions:
@@ -80,7 +83,7 @@ def options_from_args(args: Any) -> NetOptions:
     )
     if args.zenoh_config and not args.connect:
         connect = ()
-    mode = args.mode or (None if args.zenoh_config else "peer")
+    mode = args.mode or (None if args.zenoh_config else args._mode_default)
     return NetOptions(connect=connect, listen=listen, config_file=args.zenoh_config, mode=mode)
 
 

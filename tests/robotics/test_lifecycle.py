@@ -161,7 +161,7 @@ async def test_sigterm_stops_a_driving_robot_and_shutdown_leaves_no_child(
 
 
 async def test_killed_launcher_leaves_no_orphan() -> None:
-    """swarm-launch killed with -9: its world and robots notice and exit by themselves."""
+    """swarm-launch killed with -9: its router, world and robots notice and exit by themselves."""
     port = free_port()
     where = f"tcp/127.0.0.1:{port}"
     proc = await asyncio.create_subprocess_exec(
@@ -186,7 +186,7 @@ async def test_killed_launcher_leaves_no_orphan() -> None:
     try:
         await poll(lambda: sum("registered with the world" in ln for ln in lines) >= 2, every=0.05)
         children = processes_with(where)
-        assert len(children) == 3, children  # the world and two robots
+        assert len(children) == 4, children  # the router, the world and two robots
         proc.kill()
         await proc.wait()
         await poll(lambda: not processes_with(where), timeout=15.0, every=0.05)
