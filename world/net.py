@@ -112,6 +112,15 @@ def make_config(opts: NetOptions) -> zenoh.Config:
     return conf
 
 
+def has_subscribers(publisher: zenoh.Publisher) -> bool:
+    """Whether anyone subscribes to what `publisher` puts (so its message is worth making).
+
+    zenoh-python's stub says `matching_status` is a bool; at run time it is a
+    `MatchingStatus` with a `matching` flag."""
+    status: Any = publisher.matching_status
+    return bool(status.matching)
+
+
 def open_session(opts: NetOptions) -> zenoh.Session:
     return zenoh.open(make_config(opts))
 

@@ -41,6 +41,25 @@ IDLE_SPEED_MPS = 1e-3
 GROOVE_HALF_M = 1e3
 """Half length of a robot's grip groove: far longer than any arena, so it never ends."""
 CAT_WALL, CAT_CUBE, CAT_ROBOT = 0b001, 0b010, 0b100
+_F = pymunk.batch.BodyFields
+BATCH_FIELDS = _F.BODY_ID | _F.ANGLE | _F.POSITION | _F.VELOCITY | _F.ANGULAR_VELOCITY
+"""Packed in this order (`pymunk.batch.get_body_layout`): angle, x, y, vx, vy, omega."""
+
+
+@dataclass(frozen=True)
+class _Order:
+    """Body ids in the order pymunk lists them, each one's row and containment margin."""
+
+    ids: np.ndarray
+    row: dict[int, int]
+    margins: np.ndarray
+    """(N, 1); 0 for bodies kept in no table (control bodies), which never flags them."""
+
+    @staticmethod
+    def of(ids: np.ndarray, margins: dict[int, tuple[pymunk.Body, float]]) -> _Order:
+        keys = [int(i) for i in ids]
+        column = [margins[k][1] if k in margins else 0.0 for k in keys]
+        return _Order(ids, {k: i for i, k in enumerate(keys)}, np.array(column).reshape(-1, 1))
 
 
 @dataclass
@@ -57,13 +76,13 @@ class RobotBody:
     slides sideways only when pushed harder than mu * m * g."""
     model: RobotModel
 
-    def drive(self, v: float, w: float) -> None:
+    def drive(self, v: float, w: float, pose: tuple[float, float, float] | None = None) -> None:
         """Ask the wheels for forward speed v (m/s) and turn rate w (rad/s).
 
-        The control body is put back on the robot's pose first: the grip's groove runs
-        through it along the heading."""
-        heading = self.body.angle
-        self.control.position = self.body.position
+        The control body is put back on the robot's pose (x, y, heading; read from the body
+        unless given) first: the grip's groove runs through it along the heading."""
+        x, y, heading = pose or (*self.body.position, self.body.angle)
+        self.control.position = (x, y)
         self.control.angle = heading
         self.control.velocity = (v * math.cos(heading), v * math.sin(heading))
         self.control.angular_velocity = w
@@ -97,8 +116,11 @@ class Arena:
         self._margins: dict[int, tuple[pymunk.Body, float]] = {}
         """Per pymunk body id, the body and how far its centre must stay off the walls."""
         self._batch = pymunk.batch.Buffer()
-        self._order: tuple[np.ndarray, np.ndarray] | None = None
-        """`_margins_in_order`'s cache: body ids in batch order and their margins."""
+        self._state = np.zeros((0, 6))
+        """Per body, in pymunk's order, after the last step: angle, x, y, vx, vy, omega."""
+        self._order: _Order | None = None
+        """How the bodies of `_state` are ordered; rebuilt when a body comes, goes, sleeps
+        or wakes."""
         self._build_walls()
         for pose in scenario.cubes:
             self.add_cube(pose)
@@ -194,39 +216,55 @@ class Arena:
         sub = dt / SUBSTEPS
         for _ in range(SUBSTEPS):
             self.space.step(sub)
+        self._read_bodies()
         self._contain()
+
+    def _read_bodies(self) -> None:
+        """Every body's id, angle, position and velocities, in one `pymunk.batch` call."""
+        self._batch.clear()
+        pymunk.batch.get_space_bodies(self.space, BATCH_FIELDS, self._batch)
+        ids = np.frombuffer(self._batch.int_buf(), dtype=np.int64).copy()
+        # Copied: the buffer's memory is reused by the next read.
+        floats = np.frombuffer(self._batch.float_buf(), dtype=np.float64)
+        self._state = floats.reshape(len(ids), -1).copy()
+        if self._order is None or not np.array_equal(self._order.ids, ids):
+            self._order = _Order.of(ids, self._margins)
 
     def _contain(self) -> None:
         """Last line of defence: no speed ever tunnels a body through the border walls.
 
-        Every body is read at once through `pymunk.batch`; only a body that is out is
-        written (writing a body wakes it)."""
-        fields = pymunk.batch.BodyFields.BODY_ID | pymunk.batch.BodyFields.POSITION
-        self._batch.clear()
-        pymunk.batch.get_space_bodies(self.space, fields, self._batch)
-        ids = np.frombuffer(self._batch.int_buf(), dtype=np.int64)
-        xy = np.frombuffer(self._batch.float_buf(), dtype=np.float64).reshape(-1, 2)
-        margin = self._margins_in_order(ids)
+        Only a body that is out is written (writing a body wakes it), and its row of the
+        batch is corrected with it."""
+        assert self._order is not None
+        xy, margin = self._state[:, 1:3], self._order.margins
         size = np.array([self.scenario.width, self.scenario.height])
         for index in np.flatnonzero(np.any((xy < margin) | (xy > size - margin), axis=1)):
-            body, m = self._margins[int(ids[index])]
+            body, m = self._margins[int(self._order.ids[index])]
             x, y = body.position
             cx = min(max(x, m), size[0] - m)
             cy = min(max(y, m), size[1] - m)
             body.position = (cx, cy)
             vx, vy = body.velocity
             body.velocity = (0.0 if cx != x else vx, 0.0 if cy != y else vy)
+            self._state[index, 1:5] = (cx, cy, *body.velocity)
 
-    def _margins_in_order(self, ids: np.ndarray) -> np.ndarray:
-        """(N, 1) margins of the bodies `ids`, in pymunk's iteration order.
+    def drive(self, robot_id: int, v: float, w: float) -> None:
+        """`RobotBody.drive`, with the pose from the last step's batch read when it has one."""
+        robot = self.robots[robot_id]
+        row = None if self._order is None else self._order.row.get(robot.body.id)
+        if row is None:
+            robot.drive(v, w)
+            return
+        heading, x, y = self._state[row, :3]
+        robot.drive(v, w, (float(x), float(y), float(heading)))
 
-        The order changes only when a body comes, goes, sleeps or wakes, so the column is
-        rebuilt only then.  Bodies kept in no table (control bodies) get 0, which never
-        flags them."""
-        if self._order is None or not np.array_equal(self._order[0], ids):
-            column = [self._margins.get(int(i), (None, 0.0))[1] for i in ids]
-            self._order = (ids.copy(), np.array(column, dtype=np.float64).reshape(-1, 1))
-        return self._order[1]
+    def motion(self, robot_ids: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """Forward speed (m/s) and turn rate (rad/s) of these robots' bodies after the last
+        step, as the wheel encoders measure them."""
+        assert self._order is not None
+        rows = [self._order.row[self.robots[rid].body.id] for rid in robot_ids]
+        angle, vx, vy, w = self._state[rows][:, [0, 3, 4, 5]].T
+        return vx * np.cos(angle) + vy * np.sin(angle), w
 
     def cube_poses(self) -> list[Pose]:
         return [Pose(b.position.x, b.position.y, b.angle) for b in self.cubes]

@@ -27,7 +27,7 @@ from world import checkpoint, protocol, scenario, snapshot
 from world.errors import AuthError, PayloadError, UnknownRobotError, WorldError
 from world.guard import Rejections, TokenBucket
 from world.model import Pose
-from world.net import liveliness_get, to_loop
+from world.net import has_subscribers, liveliness_get, to_loop
 from world.protocol import Keys, dumps, get_float, get_pose, get_str, loads
 from world.sim import ALIVE, INERT, Simulation
 
@@ -315,7 +315,7 @@ class WorldServer:
             self._observe()
         if t >= self._next_links - 1e-9:
             self._next_links = t + 1.0 / self.config.links_hz
-            if self._pub_links.matching_status.matching:  # pairwise: only for a listener
+            if has_subscribers(self._pub_links):  # pairwise: only for a listener
                 self._pub_links.put(dumps(self.links()))
         if t >= self._next_checkpoint - 1e-9 and self.config.checkpoint_path:
             self._next_checkpoint = t + (self.config.checkpoint_every or math.inf)
@@ -323,8 +323,8 @@ class WorldServer:
 
     def _observe(self) -> None:
         watched = (
-            self._pub_truth.matching_status.matching,
-            self._pub_metrics.matching_status.matching,
+            has_subscribers(self._pub_truth),
+            has_subscribers(self._pub_metrics),
         )
         if not (self.taps or any(watched)):
             return

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from world import camera, psd
-from world.drive import VWController
+from world.drive import DriveBank, VWController
 from world.errors import UnknownRobotError
 from world.metrics import ClusterStats, clusters, link_distance_for
 from world.model import (
@@ -32,6 +32,8 @@ from world.scenario import free_pose
 
 DT = 0.01
 """Fixed physics step (s); lockstep time advances in whole steps."""
+ENCODER_STREAM = 0xE7C0
+"""Seeds each robot's wheel-encoder noise, apart from the stream of its other sensors."""
 ALIVE, INERT = "alive", "inert"
 
 
@@ -61,6 +63,7 @@ class Simulation:
     def __post_init__(self) -> None:
         self.arena = Arena(self.scenario)
         self.robots: dict[int, RobotRecord] = {}
+        self.drives = DriveBank(self.model, self.scenario.noise)
 
     @property
     def noise(self) -> NoiseModel:
@@ -89,11 +92,14 @@ class Simulation:
             )
         self.arena.add_robot(robot_id, pose, self.model)
         rng = np.random.default_rng(np.random.SeedSequence([self.scenario.seed, robot_id]))
+        encoder = np.random.default_rng(
+            np.random.SeedSequence([self.scenario.seed, robot_id, ENCODER_STREAM])
+        )
         record = RobotRecord(
             robot_id,
             secret or secrets.token_hex(16),
             robot_hue(robot_id),
-            VWController(self.model, self.noise, rng),
+            self.drives.add(robot_id, rng, encoder),
             rng,
         )
         self.robots[robot_id] = record
@@ -111,6 +117,7 @@ class Simulation:
     def remove(self, robot_id: int) -> None:
         self.record(robot_id)
         self.arena.remove_robot(robot_id)
+        self.drives.remove(robot_id)
         del self.robots[robot_id]
 
     def record(self, robot_id: int) -> RobotRecord:
@@ -129,19 +136,24 @@ class Simulation:
 
     # time ----------------------------------------------------------------------------------
     def step(self) -> None:
-        """One physics step: controllers command, pymunk integrates, encoders measure."""
+        """One physics step: controllers command, pymunk integrates, encoders measure.
+
+        The controllers of all robots are stepped at once (`DriveBank`), and the bodies'
+        motion is read in one batch (`Arena.motion`)."""
         dt = self.dt
+        v, w = self.drives.command(dt)
+        alive = [rid for rid, rec in self.robots.items() if rec.status == ALIVE]
         for rid, rec in self.robots.items():
-            body = self.arena.robots[rid]
+            row = rec.controller.row
             if rec.status == ALIVE:
-                body.drive(*rec.controller.command(dt))
+                self.arena.drive(rid, float(v[row]), float(w[row]))
             else:
-                body.drive(0.0, 0.0)
+                self.arena.drive(rid, 0.0, 0.0)
         self.arena.step(dt)
-        for rid, rec in self.robots.items():
-            if rec.status == ALIVE:
-                body = self.arena.robots[rid]
-                rec.controller.measure(body.forward_speed, body.body.angular_velocity, dt)
+        if alive:
+            forward, turning = self.arena.motion(alive)
+            rows = np.array([self.robots[rid].controller.row for rid in alive], dtype=np.intp)
+            self.drives.measure(rows, forward, turning, dt)
         self.t = round(self.t + dt, 9)
 
     # sensors -------------------------------------------------------------------------------
