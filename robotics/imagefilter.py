@@ -9,8 +9,10 @@ thresholds below only reject pixels whose hue is dominated by rounding and camer
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 
@@ -41,21 +43,46 @@ class ImageFilter:
 
     def hue(self, rgb: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
         """(H, W) uint8 hues, 0..252 or NO_HUE, of an (H, W, 3) uint8 RGB image (thesis 6.1.2)."""
+        return self.hue_and_value(rgb)[0]
+
+    def hue_and_value(
+        self, rgb: npt.NDArray[np.uint8]
+    ) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.uint8]]:
+        """The hues of `hue` and each pixel's brightest channel, which they are made from.
+
+        A pixel's hue level depends only on its channels' differences g - r and b - r, and
+        whether it has one only on its brightest channel and chroma, so both come from
+        tables built once with the formula of 6.1.2.  Per pixel that leaves a few operations
+        on contiguous channel planes: numpy is slow along a 3-long channel axis.
+        """
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise ValueError(f"expected an (H, W, 3) uint8 RGB image, not {rgb.shape} {rgb.dtype}")
-        px = rgb.astype(np.int32)
-        r, g, b = px[..., 0], px[..., 1], px[..., 2]
-        top, chroma = px.max(axis=2), np.ptp(px, axis=2)
-        span = np.maximum(chroma, 1).astype(np.float32)
-        # Position on the colour circle in sixths (0 = red, 2 = green, 4 = blue).
-        sixths = np.where(
-            top == r, (g - b) / span, np.where(top == g, (b - r) / span + 2.0, (r - g) / span + 4.0)
-        )
-        levels = np.rint(sixths * (HUE_LEVELS / 6.0)).astype(np.int32) % HUE_LEVELS
+        height, width = rgb.shape[:2]
+        if rgb.size == 0:
+            return np.zeros((height, width), np.uint8), np.zeros((height, width), np.uint8)
+        # float32 is exact here: every term and sum is an integer below 2**18.
+        keys = rgb.reshape(-1, 3).astype(np.float32) @ _KEY_WEIGHTS
+        keys += _KEY_OFFSET
+        levels = _level_table().take(keys.astype(np.intp)).reshape(height, width)
+        r, g, b = cv2.split(np.ascontiguousarray(rgb))
+        top = np.maximum(np.maximum(r, g), b)
+        chroma = top - np.minimum(np.minimum(r, g), b)
+        # 255 where a pixel has no hue, 0 elsewhere; NO_HUE is 255.
+        grey = cv2.compare(chroma, cv2.LUT(top, self._least_chroma), cv2.CMP_LT)
+        return levels | np.asarray(grey, dtype=np.uint8), top
+
+    @functools.cached_property
+    def _least_chroma(self) -> npt.NDArray[np.uint8]:
+        """Entry t: the least chroma a pixel whose brightest channel is t needs for a hue.
+
+        For a given t the thresholds reject a range of chromas from 0 up; where they reject
+        all (t below min_value), 255 does, as chroma <= t < 255 there."""
+        top = np.arange(256)
+        chroma = top[:, np.newaxis]
         no_hue = (
             (chroma == 0) | (chroma < self.min_saturation * top) | (top < self.min_value * 255.0)
         )
-        return np.where(no_hue, NO_HUE, levels).astype(np.uint8)
+        return np.minimum(no_hue.sum(axis=0), 255).astype(np.uint8)
 
     def hue_of_rgb(self, r: int, g: int, b: int) -> int:
         """Hue of one colour, e.g. of a paint, on the same scale as `hue`."""
@@ -72,6 +99,39 @@ class ImageFilter:
             raise ValueError(f"target hue must be in 0..{HUE_LEVELS - 1}, not {target}")
         if tolerance < 0:
             raise ValueError(f"hue tolerance must be >= 0, not {tolerance}")
-        gap = np.abs(hues.astype(np.int16) - target) % HUE_LEVELS
-        near = np.minimum(gap, HUE_LEVELS - gap) <= tolerance
-        return np.asarray(near & (hues != NO_HUE))
+        return np.asarray(cv2.LUT(hues, _near_table(target, tolerance)).view(np.bool_))
+
+
+@functools.cache
+def _near_table(target: int, tolerance: int) -> npt.NDArray[np.uint8]:
+    """1 for each of the 256 hue values that `ImageFilter.hue_mask` matches, else 0: one
+    table lookup per pixel instead of the circular distance."""
+    hues = np.arange(256)
+    gap = np.abs(hues - target) % HUE_LEVELS
+    near = (np.minimum(gap, HUE_LEVELS - gap) <= tolerance) & (hues != NO_HUE)
+    return near.astype(np.uint8)
+
+
+_KEY_WEIGHTS = np.array([-512, 511, 1], dtype=np.float32)
+_KEY_OFFSET = 255 * 512
+"""A pixel's key, r g b weighted and offset: 511 (g - r + 255) + (b - r + 255), 0..511**2-1."""
+
+
+@functools.cache
+def _level_table() -> npt.NDArray[np.uint8]:
+    """Hue level of every (g - r, b - r), flat in the order of the pixel keys.
+
+    Levels round the position on the colour circle in sixths, 0 = red, 2 = green, 4 = blue
+    (6.1.2), computed in float64 from the exact chroma.  Entries with zero chroma are never
+    read: such pixels have no hue."""
+    step = np.arange(-255, 256)
+    dg, db = np.meshgrid(step, step, indexing="ij")
+    r = np.maximum(0, np.maximum(-dg, -db))  # the darkest pixel with these differences
+    g, b = r + dg, r + db
+    top = np.maximum(np.maximum(r, g), b)
+    span = np.maximum(top - np.minimum(np.minimum(r, g), b), 1).astype(np.float32)
+    sixths = np.where(
+        top == r, (g - b) / span, np.where(top == g, (b - r) / span + 2.0, (r - g) / span + 4.0)
+    )
+    levels = np.rint(sixths * (HUE_LEVELS / 6.0)).astype(np.int64) % HUE_LEVELS
+    return levels.astype(np.uint8).ravel()
