@@ -7,9 +7,10 @@ thesis measured by hand and `clustering.calibration` measures in a rendered worl
 
 from __future__ import annotations
 
+import functools
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -78,6 +79,25 @@ class DistanceTables:
         factor = self.y_factor if offset > 0.0 else self.y_factor_minus
         return _at_row(self.row2meter, row), offset * _at_row(factor, row)
 
+    def locate_pixels(
+        self, rows: npt.NDArray[np.intp], cols: npt.NDArray[np.intp]
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """`locate` for many whole pixels at once, with its results: (forward, left) arrays."""
+        forward, left = self._pixel_places
+        return forward[rows], left[rows, cols]
+
+    @functools.cached_property
+    def _pixel_places(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """`locate` of every whole pixel: forward by row, left by row and column."""
+        offset = (self.image_width - 1) / 2.0 - np.arange(self.image_width)
+        factor = np.where(
+            offset > 0,
+            np.asarray(self.y_factor)[:, np.newaxis],
+            np.asarray(self.y_factor_minus)[:, np.newaxis],
+        )
+        left = (offset * factor).astype(np.float64, copy=False)
+        return np.asarray(self.row2meter, dtype=np.float64), left
+
     def to_json(self) -> dict[str, Any]:
         """Plain JSON data; NaN, which JSON lacks, is written as null."""
         return {
@@ -145,14 +165,50 @@ def runs(mask: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
     return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
+@dataclass(frozen=True)
+class HueImage:
+    """A camera frame as the detectors read it, converted once (6.1.2).
+
+    A frame is looked at for cubes, robots and walls, and its conversion to hues costs
+    more than those scans together; SIR and the behaviours convert each frame once and
+    hand the result to every detector that looks at it.
+    """
+
+    hues: npt.NDArray[np.uint8]
+    """(H, W) hues of `ImageFilter.hue`."""
+    value: npt.NDArray[np.uint8]
+    """(H, W) brightest channel of each pixel: a wall is bright where it has no hue."""
+    cube: npt.NDArray[np.bool_]
+    """(H, W) pixels of the cube hue, within the tables' tolerance."""
+
+    @staticmethod
+    def of(
+        rgb: npt.NDArray[np.uint8], tables: DistanceTables, image_filter: ImageFilter
+    ) -> HueImage:
+        """Convert an RGB frame for detectors using `tables` (their cube hue and size)."""
+        if rgb.shape[:2] != (tables.height, tables.image_width):
+            raise ValueError(
+                f"image {rgb.shape} does not match tables for {tables.image_width} cols"
+            )
+        hues, value = image_filter.hue_and_value(rgb)
+        return HueImage(
+            hues, value, image_filter.hue_mask(hues, tables.cube_hue, tables.hue_tolerance)
+        )
+
+
 def detect_cube(
     rgb: npt.NDArray[np.uint8], tables: DistanceTables, image_filter: ImageFilter
 ) -> CubeSighting | None:
-    """Thesis 6.2.1: the nearest cube in an RGB frame, or None.
+    """`detect_cube_in` on an RGB frame."""
+    return detect_cube_in(HueImage.of(rgb, tables, image_filter), tables)
+
+
+def detect_cube_in(image: HueImage, tables: DistanceTables) -> CubeSighting | None:
+    """Thesis 6.2.1: the nearest cube in a frame, or None.
 
     Rows are scanned from the bottom up (the nearest floor first), each left to right.  The
     EyeBot converted only the row under consideration to hues; numpy converts the whole frame
-    in one pass for a sixth of the cost of sixty row conversions, and the scan, and so the
+    in one pass for a fraction of the cost of sixty row conversions, and the scan, and so the
     result, is the same.  The first run of cube-hue pixels at least
     `min_cube_px[row]` long is the cube: its row gives the distance, its centre column the
     lateral offset.  Rows without a calibrated distance are skipped.
@@ -162,23 +218,37 @@ def detect_cube(
     shows lie higher than its footprint and would read as a cube far away, often beyond a
     wall.  The robot sees it properly once it turns to it.
     """
-    if rgb.shape[:2] != (tables.height, tables.image_width):
-        raise ValueError(f"image {rgb.shape} does not match tables for {tables.image_width} cols")
     last = tables.image_width - 1
-    cut = np.zeros(tables.image_width, dtype=bool)
-    """Columns of a cube cut off by a side of the view, in this row or one below."""
-    cube_hue = image_filter.hue_mask(image_filter.hue(rgb), tables.cube_hue, tables.hue_tolerance)
-    for row in range(tables.height - 1, -1, -1):
+    cut = 0
+    """Columns of a cube cut off by a side of the view, in this row or one below, as bits."""
+    for row, start, end in _runs_bottom_up(image.cube):
+        columns = (2 << end) - (1 << start)  # bits start..end
+        if (start == 0) != (end == last) or cut & columns:
+            cut |= columns
+            continue
         need = tables.min_cube_px[row]
-        for start, end in runs(cube_hue[row]):
-            if (start == 0) != (end == last) or cut[start : end + 1].any():
-                cut[start : end + 1] = True
-                continue
-            if need and end - start + 1 >= need:
-                centre = (start + end) / 2.0
-                forward, left = tables.locate(row, centre)
-                return CubeSighting(row, start, end, centre, forward, left)
+        if need and end - start + 1 >= need:
+            centre = (start + end) / 2.0
+            forward, left = tables.locate(row, centre)
+            return CubeSighting(row, start, end, centre, forward, left)
     return None
+
+
+def _runs_bottom_up(mask: npt.NDArray[np.bool_]) -> Iterator[tuple[int, int, int]]:
+    """(row, start, end), end inclusive, of every run of True in a 2-D mask, in the order of
+    the 6.2.1 scan: rows from the bottom up, each left to right.
+
+    All rows at once: laid end to end bottom row first, each after a False so that no run
+    spans two, the rows make one line whose changes from False to True and back are the
+    runs' starts and ends, in scan order.  Runs are told one by one, as the scan mostly
+    stops at one of the first."""
+    height, width = mask.shape
+    line = np.zeros(height * (width + 1) + 1, dtype=np.bool_)
+    line[:-1].reshape(height, width + 1)[:, 1:] = mask[::-1]
+    changes = np.flatnonzero(line[1:] != line[:-1]).tolist()
+    for first, last in zip(changes[::2], changes[1::2], strict=True):
+        row, start = divmod(first, width + 1)
+        yield height - 1 - row, start, last % (width + 1) - 1
 
 
 @dataclass(frozen=True)
@@ -207,6 +277,14 @@ def density(
     image_filter: ImageFilter,
     headings_deg: Sequence[float],
 ) -> DensityEstimate:
+    """`density_in` on RGB frames."""
+    converted = [HueImage.of(image, tables, image_filter) for image in images]
+    return density_in(converted, tables, headings_deg)
+
+
+def density_in(
+    images: Sequence[HueImage], tables: DistanceTables, headings_deg: Sequence[float]
+) -> DensityEstimate:
     """Thesis 6.2.2: cube density from images taken after turning in place by `headings_deg`.
 
     The thesis takes three, at 0, -20 and +20 degrees (counter-clockwise positive).  The centre
@@ -220,10 +298,7 @@ def density(
     """
     if len(images) != len(headings_deg) or not images:
         raise ValueError("give one heading per image, and at least one image")
-    masks = [
-        image_filter.hue_mask(image_filter.hue(image), tables.cube_hue, tables.hue_tolerance)
-        for image in images
-    ]
+    masks = [image.cube for image in images]
     shares = tuple(float(mask.mean()) for mask in masks)
     total = math.fsum(shares)
     if total == 0.0:
@@ -240,7 +315,7 @@ def density(
     # the tables: a robot facing a cube at its front crashed its clustering on it.
     row = min(float(np.average(floor_rows, weights=weights)), tables.height - 1.0)
     forward, left = tables.locate(row, float(np.average(cols, weights=weights)))
-    ahead, aside = _floor_points(tables, floor_rows, cols)
+    ahead, aside = tables.locate_pixels(floor_rows, cols)
     spread = SQRT2 * math.sqrt(
         float(np.average((ahead - forward) ** 2 + (aside - left) ** 2, weights=weights))
     )
@@ -250,25 +325,16 @@ def density(
     return DensityEstimate(total, shares, densest, centre, spread if math.isfinite(spread) else 0.0)
 
 
-def _floor_points(
-    tables: DistanceTables, rows: npt.NDArray[np.intp], cols: npt.NDArray[np.intp]
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """`DistanceTables.locate` for many whole pixels at once: (forward, left) arrays."""
-    offset = (tables.image_width - 1) / 2.0 - cols
-    factor = np.where(
-        offset > 0, np.asarray(tables.y_factor)[rows], np.asarray(tables.y_factor_minus)[rows]
-    )
-    return np.asarray(tables.row2meter, dtype=np.float64)[rows], (offset * factor).astype(
-        np.float64
-    )
-
-
 def _footprint_rows(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.intp]:
-    """For each pixel, the lowest row of the vertical run of True it belongs to in its column."""
+    """For each pixel, the lowest row of the vertical run of True it belongs to in its column.
+
+    That is the row above the first False below the pixel (the bottom row if there is
+    none), found for all pixels at once by a running minimum from the bottom up."""
     height = mask.shape[0]
+    false_rows = np.where(mask, height, np.arange(height)[:, np.newaxis])
+    first_false = np.minimum.accumulate(false_rows[::-1], axis=0)[::-1]
     below = np.full(mask.shape, height - 1, dtype=np.intp)
-    for row in range(height - 2, -1, -1):
-        below[row] = np.where(mask[row + 1], below[row + 1], row)
+    below[:-1] = first_false[1:] - 1
     return below
 
 
