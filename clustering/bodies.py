@@ -15,12 +15,13 @@ to the wall, and the other then pushed it into the wall (seed 2, 280 s and 1096 
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 import numpy.typing as npt
 
-from clustering.vision import DistanceTables, runs
+from clustering.vision import DistanceTables, HueImage
 from clustering.walls import CUBE_HALF_M
 from robotics.imagefilter import NO_HUE, ImageFilter
 
@@ -34,28 +35,31 @@ there has its centre half a cube nearer and a body radius farther."""
 def robots_seen(
     rgb: npt.NDArray[np.uint8], tables: DistanceTables, image_filter: ImageFilter
 ) -> npt.NDArray[np.float64]:
+    """`robots_seen_in` on an RGB frame."""
+    return robots_seen_in(HueImage.of(rgb, tables, image_filter), tables)
+
+
+def robots_seen_in(image: HueImage, tables: DistanceTables) -> npt.NDArray[np.float64]:
     """(N, 2) (forward, left) centres of the robot bodies in view, nearest part first seen.
 
     Bodies side by side in the image count as one, at the nearer one's place.  A body that
     reaches the bottom edge stands nearer than the nearest floor in view; it is put on the
     bottom row, as far as it can be.  A pixel counts as painted only with a painted pixel
     above it, so that one whose hue camera noise moved cannot make a body."""
-    if rgb.shape[:2] != (tables.height, tables.image_width):
-        raise ValueError(f"image {rgb.shape} does not match tables for {tables.image_width} cols")
-    hues = image_filter.hue(rgb)
-    painted = (hues != NO_HUE) & ~image_filter.hue_mask(hues, tables.cube_hue, tables.hue_tolerance)
-    solid = painted.copy()
-    solid[0] = False
-    solid[1:] &= painted[:-1]
-    lowest = tables.height - 1 - np.argmax(solid[::-1], axis=0)
+    painted = (image.hues != NO_HUE) & ~image.cube
+    rows = np.arange(1, tables.height, dtype=np.uint16)[:, np.newaxis]
+    lowest = ((painted[1:] & painted[:-1]) * rows).max(axis=0).tolist()
+    """Per column, the lowest painted row below a painted one; 0 where there is none."""
     centres = []
-    for start, end in runs(solid.any(axis=0)):
-        if end - start + 1 < MIN_COLUMNS:
-            continue
-        cols = np.arange(start, end + 1)
-        row = int(lowest[cols].max())
-        forward, left = tables.locate(row, float(cols[lowest[cols] == row].mean()))
-        if math.isfinite(forward) and math.isfinite(left):
-            k = (forward - CUBE_HALF_M + BODY_RADIUS_M) / forward
-            centres.append((forward * k, left * k))
+    col = 0
+    for body, group in itertools.groupby(lowest, key=bool):
+        low = list(group)
+        if body and len(low) >= MIN_COLUMNS:
+            row = max(low)
+            nearest = [c for c, r in enumerate(low, col) if r == row]
+            forward, left = tables.locate(row, sum(nearest) / len(nearest))
+            if math.isfinite(forward) and math.isfinite(left):
+                k = (forward - CUBE_HALF_M + BODY_RADIUS_M) / forward
+                centres.append((forward * k, left * k))
+        col += len(low)
     return np.asarray(centres, dtype=np.float64).reshape(-1, 2)

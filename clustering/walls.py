@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from clustering.vision import DistanceTables
+from clustering.vision import DistanceTables, HueImage
 from robotics.imagefilter import NO_HUE, ImageFilter
 
 WALL_MIN_VALUE = 0.70
@@ -39,28 +39,32 @@ off a straight wall by more than near ones do; only the bend tells two walls apa
 def wall_feet(
     rgb: npt.NDArray[np.uint8], tables: DistanceTables, image_filter: ImageFilter
 ) -> npt.NDArray[np.float64]:
-    """(N, 2) (forward, left) floor points of the wall's foot, one per column where it shows.
+    """`wall_feet_in` on an RGB frame."""
+    return wall_feet_in(HueImage.of(rgb, tables, image_filter), tables)
+
+
+def wall_feet_in(image: HueImage, tables: DistanceTables) -> npt.NDArray[np.float64]:
+    """(N, 2) (forward, left) floor points of the wall's foot, one per column where it shows,
+    left to right in the image.
 
     A column whose lowest wall pixel stands on anything but bare floor (a cube, a robot,
     the image's edge) shows the wall's top above that thing, not its foot, and is left out.
     """
-    if rgb.shape[:2] != (tables.height, tables.image_width):
-        raise ValueError(f"image {rgb.shape} does not match tables for {tables.image_width} cols")
-    hueless = image_filter.hue(rgb) == NO_HUE
-    bright = rgb.max(axis=2) >= WALL_MIN_VALUE * 255.0
-    wall, floor = hueless & bright, hueless & ~bright
-    height = tables.height
-    lowest = height - 1 - np.argmax(wall[::-1], axis=0)
-    feet = []
-    for col in np.flatnonzero(wall.any(axis=0)):
-        row = int(lowest[col])
-        if row == height - 1 or not floor[row + 1, col]:
-            continue
-        forward, left = tables.locate(row, float(col))
-        if math.isfinite(forward) and math.isfinite(left):
-            scale = (forward - CUBE_HALF_M) / forward
-            feet.append((forward - CUBE_HALF_M, left * scale))
-    return np.asarray(feet, dtype=np.float64).reshape(-1, 2)
+    hueless = image.hues == NO_HUE
+    wall = hueless & (image.value >= WALL_MIN_VALUE * 255.0)
+    on_floor = wall[:-1] & (hueless[1:] ^ wall[1:])
+    """Wall pixels with bare floor (hue-less, not wall) right below them."""
+    # Per column, 1 + the row of the lowest wall pixel and of the lowest one on the floor,
+    # 0 for none: where the two are one pixel, the column shows the wall's foot.
+    rows = np.arange(1, tables.height + 1, dtype=np.uint16)[:, np.newaxis]
+    lowest = (wall * rows).max(axis=0)
+    footing = (on_floor * rows[:-1]).max(axis=0)
+    cols = np.flatnonzero((footing == lowest) & (lowest > 0))
+    forward, left = tables.locate_pixels(lowest[cols] - 1, cols)
+    known = np.isfinite(forward) & np.isfinite(left)
+    forward, left = forward[known], left[known]
+    scale = (forward - CUBE_HALF_M) / forward
+    return np.stack([forward - CUBE_HALF_M, left * scale], axis=1)
 
 
 @dataclass(frozen=True)
