@@ -17,7 +17,7 @@ import numpy.typing as npt
 
 from clustering import motion, walls
 from clustering.sir import SIR, Pose2
-from clustering.vision import density
+from clustering.vision import HueImage, density_in
 from robotics.runtime import Devices
 
 SCAN_HEADINGS_DEG = (-20.0, 0.0, 20.0)
@@ -156,13 +156,13 @@ async def scan_density(d: Devices, sir: SIR) -> Scan:
     for heading in SCAN_HEADINGS_DEG:
         await motion.turn(d, sir, heading - here)
         here = heading
-        image = (await d.camera.frame()).image
+        image = HueImage.of((await d.camera.frame()).image, sir.tables, d.image_filter)
         images.append(image)
         pose = sir.pose
-        feet.append(pose.points_to_global(walls.wall_feet(image, sir.tables, d.image_filter)))
+        feet.append(pose.points_to_global(walls.wall_feet_in(image, sir.tables)))
     await motion.turn(d, sir, -here)
     state = await d.drive.state()
-    est = density(images, sir.tables, d.image_filter, SCAN_HEADINGS_DEG)
+    est = density_in(images, sir.tables, SCAN_HEADINGS_DEG)
     seen = np.concatenate(feet)
     if est.centre is None:
         return Scan(est.density, None, walls=seen)

@@ -33,12 +33,12 @@ import logging
 import math
 
 import numpy as np
-import numpy.typing as npt
 
 from clustering import bodies, motion, walls
 from clustering.behavior import Behavior, Result, Status
 from clustering.cluster import ClusterPoint, angle_at_cube_deg, scan_density
 from clustering.sir import SIR, CubeEstimate, Pose2
+from clustering.vision import HueImage
 from robotics.runtime import Devices
 
 log = logging.getLogger("swarm.robot")
@@ -261,11 +261,11 @@ class Pusher(Behavior):
         do not see each other, and between them pushed such cubes into the wall in
         recorded runs (`clustering.bodies`); this robot leaves the cube to the other."""
         pose, image = await self._frame()
-        tables, image_filter = self.sir.tables, self.d.image_filter
+        tables = self.sir.tables
         at = (cube.x, cube.y)
-        seen = pose.points_to_global(walls.wall_feet(image, tables, image_filter))
+        seen = pose.points_to_global(walls.wall_feet_in(image, tables))
         wall = walls.wall_behind(seen, at, walls.ROOM_M)
-        others = pose.points_to_global(bodies.robots_seen(image, tables, image_filter))
+        others = pose.points_to_global(bodies.robots_seen_in(image, tables))
         if not len(others) or float(np.hypot(*(others - at).T).min()) >= ROBOT_AT_CUBE_M:
             return wall, False
         try:
@@ -335,7 +335,7 @@ class Pusher(Behavior):
         it into a wall in view.  Near a corner a leg along one wall can end in the next: a
         recorded run (seed 6, 1456 s) pushed a cube 26 cm from a corner into it."""
         pose, image = await self._frame()
-        feet = walls.wall_feet(image, self.sir.tables, self.d.image_filter)
+        feet = walls.wall_feet_in(image, self.sir.tables)
         heading = math.radians(pose.theta_deg)
         return walls.wall_ahead(
             pose.points_to_global(feet),
@@ -344,11 +344,12 @@ class Pusher(Behavior):
             leg,
         )
 
-    async def _frame(self) -> tuple[Pose2, npt.NDArray[np.uint8]]:
+    async def _frame(self) -> tuple[Pose2, HueImage]:
         """A fresh camera image and the pose it was taken from."""
         frame = await self.d.camera.frame()
         state = await self.d.drive.state()
-        return Pose2(state.x, state.y, state.theta_deg), frame.image
+        image = HueImage.of(frame.image, self.sir.tables, self.d.image_filter)
+        return Pose2(state.x, state.y, state.theta_deg), image
 
     async def _sight_again(self, cube: CubeEstimate) -> CubeEstimate | None:
         """Face where the cube was seen and sight it there afresh."""

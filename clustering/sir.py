@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from clustering.bodies import robots_seen
-from clustering.vision import DistanceTables, detect_cube
+from clustering.bodies import robots_seen_in
+from clustering.vision import DistanceTables, HueImage, detect_cube_in
 from robotics.drive import DriveState
 from robotics.errors import WorldUnavailable
 from robotics.psds import PsdReading
@@ -136,10 +136,9 @@ class SIR:
         self.drive = state
         self.frames += 1
         pose = Pose2(state.x, state.y, state.theta_deg)
-        self.robots = pose.points_to_global(
-            robots_seen(frame.image, self.tables, self.d.image_filter)
-        )
-        sighting = detect_cube(frame.image, self.tables, self.d.image_filter)
+        image = HueImage.of(frame.image, self.tables, self.d.image_filter)
+        self.robots = pose.points_to_global(robots_seen_in(image, self.tables))
+        sighting = detect_cube_in(image, self.tables)
         found = [] if sighting is None else [Detection(sighting.row, sighting.start, sighting.end)]
         self.d.telemetry.set_detections(frame.t, found)
         if sighting is None:
