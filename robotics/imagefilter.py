@@ -61,9 +61,8 @@ class ImageFilter:
         if rgb.size == 0:
             return np.zeros((height, width), np.uint8), np.zeros((height, width), np.uint8)
         # float32 is exact here: every term and sum is an integer below 2**18.
-        keys = rgb.reshape(-1, 3).astype(np.float32) @ _KEY_WEIGHTS
-        keys += _KEY_OFFSET
-        levels = _level_table().take(keys.astype(np.intp)).reshape(height, width)
+        keys = cv2.transform(rgb.astype(np.float32), _KEY_TRANSFORM).astype(np.intp)
+        levels = _level_table().take(keys).reshape(height, width)
         r, g, b = cv2.split(np.ascontiguousarray(rgb))
         top = np.maximum(np.maximum(r, g), b)
         chroma = top - np.minimum(np.minimum(r, g), b)
@@ -112,8 +111,7 @@ def _near_table(target: int, tolerance: int) -> npt.NDArray[np.uint8]:
     return near.astype(np.uint8)
 
 
-_KEY_WEIGHTS = np.array([-512, 511, 1], dtype=np.float32)
-_KEY_OFFSET = 255 * 512
+_KEY_TRANSFORM = np.array([[-512, 511, 1, 255 * 512]], dtype=np.float32)
 """A pixel's key, r g b weighted and offset: 511 (g - r + 255) + (b - r + 255), 0..511**2-1."""
 
 
