@@ -120,8 +120,8 @@ def _level_table() -> npt.NDArray[np.uint8]:
     """Hue level of every (g - r, b - r), flat in the order of the pixel keys.
 
     Levels round the position on the colour circle in sixths, 0 = red, 2 = green, 4 = blue
-    (6.1.2), computed in float64 from the exact chroma.  Entries with zero chroma are never
-    read: such pixels have no hue."""
+    (6.1.2), computed in float64 from the exact chroma.  The entry of zero chroma does not
+    matter: such pixels have no hue."""
     step = np.arange(-255, 256)
     dg, db = np.meshgrid(step, step, indexing="ij")
     r = np.maximum(0, np.maximum(-dg, -db))  # the darkest pixel with these differences
