@@ -14,7 +14,6 @@ import pytest
 
 from clustering.bodies import robots_seen, robots_seen_in
 from clustering.vision import (
-    DistanceTables,
     HueImage,
     _footprint_rows,
     default_tables,
@@ -87,22 +86,22 @@ def same_array(ours: npt.NDArray[np.generic], theirs: npt.NDArray[np.generic]) -
     )
 
 
-def assert_same(rgb: npt.NDArray[np.uint8], tables: DistanceTables = TABLES) -> HueImage:
+def assert_same(rgb: npt.NDArray[np.uint8]) -> HueImage:
     """Every detector on one frame, converted once as SIR does and through the RGB forms."""
-    image = HueImage.of(rgb, tables, FILTER)
+    image = HueImage.of(rgb, TABLES, FILTER)
     assert same_array(image.hues, ref.hue(FILTER, rgb))
     assert same_array(image.value, rgb.max(axis=2))
-    assert same_array(image.cube, ref.cube_mask(rgb, tables, FILTER))
+    assert same_array(image.cube, ref.cube_mask(rgb, TABLES, FILTER))
     assert same_array(_footprint_rows(image.cube), ref.footprint_rows(image.cube))
-    sighting = repr(ref.detect_cube(rgb, tables, FILTER))
-    assert repr(detect_cube_in(image, tables)) == sighting
-    assert repr(detect_cube(rgb, tables, FILTER)) == sighting
-    robots = ref.robots_seen(rgb, tables, FILTER)
-    assert same_array(robots_seen_in(image, tables), robots)
-    assert same_array(robots_seen(rgb, tables, FILTER), robots)
-    feet = ref.wall_feet(rgb, tables, FILTER)
-    assert same_array(wall_feet_in(image, tables), feet)
-    assert same_array(wall_feet(rgb, tables, FILTER), feet)
+    sighting = repr(ref.detect_cube(rgb, TABLES, FILTER))
+    assert repr(detect_cube_in(image, TABLES)) == sighting
+    assert repr(detect_cube(rgb, TABLES, FILTER)) == sighting
+    robots = ref.robots_seen(rgb, TABLES, FILTER)
+    assert same_array(robots_seen_in(image, TABLES), robots)
+    assert same_array(robots_seen(rgb, TABLES, FILTER), robots)
+    feet = ref.wall_feet(rgb, TABLES, FILTER)
+    assert same_array(wall_feet_in(image, TABLES), feet)
+    assert same_array(wall_feet(rgb, TABLES, FILTER), feet)
     return image
 
 
