@@ -75,6 +75,8 @@ class RobotBody:
     """Across the heading only: the tyres' friction beyond the pivot's limit, so a robot
     slides sideways only when pushed harder than mu * m * g."""
     model: RobotModel
+    key: int = 0
+    """The body's pymunk id, kept: reading `body.id` goes through cffi."""
 
     def drive(self, v: float, w: float, pose: tuple[float, float, float] | None = None) -> None:
         """Ask the wheels for forward speed v (m/s) and turn rate w (rad/s).
@@ -185,7 +187,7 @@ class Arena:
         grip = pymunk.GrooveJoint(control, body, (-GROOVE_HALF_M, 0), (GROOVE_HALF_M, 0), (0, 0))
         grip.max_bias = 0
         self.space.add(body, shape, control, pivot, gear, grip)
-        robot = RobotBody(body, control, shape, pivot, gear, grip, model)
+        robot = RobotBody(body, control, shape, pivot, gear, grip, model, body.id)
         robot.set_traction(model.drive_force_n)
         self.robots[robot_id] = robot
         self._margins[body.id] = (body, model.radius_m)
@@ -248,21 +250,24 @@ class Arena:
             body.velocity = (0.0 if cx != x else vx, 0.0 if cy != y else vy)
             self._state[index, 1:5] = (cx, cy, *body.velocity)
 
+    def _row(self, robot_id: int) -> int | None:
+        """The robot body's row of the last step's batch read, None if it has none yet."""
+        return None if self._order is None else self._order.row.get(self.robots[robot_id].key)
+
     def drive(self, robot_id: int, v: float, w: float) -> None:
         """`RobotBody.drive`, with the pose from the last step's batch read when it has one."""
-        robot = self.robots[robot_id]
-        row = None if self._order is None else self._order.row.get(robot.body.id)
+        row = self._row(robot_id)
         if row is None:
-            robot.drive(v, w)
+            self.robots[robot_id].drive(v, w)
             return
         heading, x, y = self._state[row, :3]
-        robot.drive(v, w, (float(x), float(y), float(heading)))
+        self.robots[robot_id].drive(v, w, (float(x), float(y), float(heading)))
 
     def motion(self, robot_ids: list[int]) -> tuple[np.ndarray, np.ndarray]:
         """Forward speed (m/s) and turn rate (rad/s) of these robots' bodies after the last
         step, as the wheel encoders measure them."""
         assert self._order is not None
-        rows = [self._order.row[self.robots[rid].body.id] for rid in robot_ids]
+        rows = [self._order.row[self.robots[rid].key] for rid in robot_ids]
         angle, vx, vy, w = self._state[rows][:, [0, 3, 4, 5]].T
         return vx * np.cos(angle) + vy * np.sin(angle), w
 
@@ -270,5 +275,9 @@ class Arena:
         return [Pose(b.position.x, b.position.y, b.angle) for b in self.cubes]
 
     def robot_pose(self, robot_id: int) -> Pose:
-        b = self.robots[robot_id].body
-        return Pose(b.position.x, b.position.y, b.angle)
+        row = self._row(robot_id)
+        if row is None:
+            b = self.robots[robot_id].body
+            return Pose(b.position.x, b.position.y, b.angle)
+        theta, x, y = self._state[row, :3]
+        return Pose(float(x), float(y), float(theta))

@@ -361,21 +361,26 @@ class WorldServer:
             "paused": paused,
             "wall": time.time(),
         }
-        self._pub_clock.put(dumps(clock))
+        encoded = dumps(clock)
+        self._pub_clock.put(encoded)
         lockstep = self.config.mode == "lockstep"
         if not lockstep:
             now, setting = time.monotonic(), (paused, self.speed)
             if now - self._last_ticks < TICK_WALL_S and setting == self._last_setting:
                 return
             self._last_ticks, self._last_setting = now, setting
-        for rid, rec in self.sim.robots.items():
-            if rec.status != ALIVE and rid not in self.live_tokens:
-                continue  # an inert body with a live token still ticks: its robot revives it
-            tick = dict(clock)
-            if lockstep and rid in self._expected:
-                tick["state"] = self._sensed_state(rid)
-            with contextlib.suppress(zenoh.ZError):
-                self.session.put(self.keys.tick(rid), dumps(tick), encoding=JSON)
+        # Every tick is the clock message, with `,"state":{...}` spliced in before its end.
+        head = encoded[:-1]
+        try:
+            for rid, rec in self.sim.robots.items():
+                if rec.status != ALIVE and rid not in self.live_tokens:
+                    continue  # an inert body with a live token ticks: its robot revives it
+                tick = encoded
+                if lockstep and rid in self._expected:
+                    tick = b"".join((head, b',"state":', dumps(self._sensed_state(rid)), b"}"))
+                self.session.put(self.keys.tick(rid), tick, encoding=JSON)
+        except zenoh.ZError as exc:  # the session is closing: the world is stopping
+            log.debug("ticks not sent: %s", exc)
 
     def _finish(self) -> None:
         self._observe()  # the final state, for observers and recorders
