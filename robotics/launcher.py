@@ -175,7 +175,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robots", type=int, default=4, help="number of robots (default 4)")
     p.add_argument("--strategy", default="wander", help="robot strategy (default wander)")
     p.add_argument(
-        "--port", type=int, default=0, help="the router's TCP port on 127.0.0.1 (default: a free one)"
+        "--port",
+        type=int,
+        default=0,
+        help="the router's TCP port on 127.0.0.1 (default: a free one)",
     )
     p.add_argument(
         "--world-arg",

@@ -21,8 +21,9 @@ from typing import Any
 import zenoh
 
 from robotics.errors import IdInUse, RegistrationError, WorldUnavailable
-from robotics.sensed import DriveFields, Sensed
+from robotics.sensed import DriveFields, Sensed, parse_sensed
 from world.errors import PayloadError
+from world.guard import Rejections
 from world.net import liveliness_get, query, to_loop
 from world.protocol import Keys, dumps, get_str, loads
 
@@ -79,8 +80,10 @@ class WorldLink:
         self._scope: contextvars.ContextVar[int | None] = contextvars.ContextVar(
             f"outages_at_behaviour_start_{robot_id}", default=None
         )
-        self._sensed: tuple[str, Sensed] | None = None
-        """The reading that came with the current lockstep tick, and the world run it is of."""
+        self._sensed: tuple[str, Sensed | None, Any] | None = None
+        """The reading that came with the current lockstep tick: the world run it is of, the
+        reading once parsed, and the tick's raw `state` until then."""
+        self._rejections = Rejections(log)
 
     # lifecycle ---------------------------------------------------------------------------------
     async def ensure_id_free(self) -> None:
@@ -194,9 +197,11 @@ class WorldLink:
             self._scope.reset(token)
 
     # this round's reading ---------------------------------------------------------------------
-    def on_tick(self, instance: str, sensed: Sensed | None) -> None:
-        """The Timer hands over each tick's reading; a tick without one ends the last."""
-        self._sensed = None if sensed is None else (instance, sensed)
+    def on_tick(self, instance: str, state: Any) -> None:
+        """The Timer hands over each tick's raw `state` (None: the tick brought none, which
+        ends the last one).  It is parsed when a device first reads it: a robot whose
+        behaviours do not sense in a round does not pay for it."""
+        self._sensed = None if state is None else (instance, None, state)
 
     def sensed(self) -> Sensed | None:
         """The reading of this lockstep round, or None when a device must query the world.
@@ -204,14 +209,27 @@ class WorldLink:
         Raises WorldUnavailable as a request would, so a device that reads it still notices
         that the world has gone."""
         self._check_available()
-        if self._sensed is None or self._sensed[0] != self.instance:
-            return None
-        return self._sensed[1]
+        return self._parsed()
 
     def note_drive(self, drive: DriveFields) -> None:
         """A drive reply of this round replaces the round's drive state (a command changed it)."""
-        if self._sensed is not None and self._sensed[1].t == drive.t:
-            self._sensed = (self._sensed[0], self._sensed[1].with_drive(drive))
+        sensed = self._parsed()
+        if sensed is not None and sensed.t == drive.t:
+            self._sensed = (self.instance, sensed.with_drive(drive), None)
+
+    def _parsed(self) -> Sensed | None:
+        if self._sensed is None or self._sensed[0] != self.instance:
+            return None
+        instance, sensed, raw = self._sensed
+        if sensed is None:
+            try:
+                sensed = parse_sensed(raw)
+            except PayloadError as exc:
+                self._rejections.reject("tick state", str(exc))
+                self._sensed = None
+                return None
+            self._sensed = (instance, sensed, None)
+        return sensed
 
     # requests ----------------------------------------------------------------------------------
     def _check_available(self) -> None:

@@ -27,7 +27,6 @@ from typing import Any
 import zenoh
 
 from robotics.link import WorldLink
-from robotics.sensed import Sensed, parse_sensed
 from world.errors import PayloadError
 from world.guard import Rejections
 from world.net import to_loop
@@ -192,9 +191,6 @@ class Timer:
             dt = get_float(msg, "dt", lo=1e-4, hi=1.0, default=0.01)
             paused = bool(msg.get("paused", False))
             instance = get_str(msg, "instance", max_len=64)
-            sensed: Sensed | None = None
-            if mode == "lockstep" and "state" in msg:
-                sensed = parse_sensed(msg["state"])
         except (PayloadError, json.JSONDecodeError) as exc:
             self._rejections.reject("clock", str(exc))
             return
@@ -208,7 +204,7 @@ class Timer:
         self.dt = dt
         self._wall_at_tick = time.monotonic()
         self._clock_instance = instance
-        self.link.on_tick(instance, sensed)
+        self.link.on_tick(instance, msg.get("state") if mode == "lockstep" else None)
         self.started.set()
         self._clocked.set()
         self._wake_due()
