@@ -1,21 +1,34 @@
-"""Pinhole renderer for the robot camera: ray-cast an RGB frame of floor, boxes and cylinders.
+"""Pinhole renderer for the robot camera: an RGB frame of floor, boxes and cylinders.
 
 The EyeBot camera sits at a fixed height with a fixed downward tilt (thesis figure 10), so the
 image row at which an object meets the floor gives its distance; `floor_row` is that relation in
-closed form.  Objects outside the view pyramid are culled, then every pixel's ray is
-intersected with every remaining object at once (objects x pixels numpy broadcasting), which
-keeps an 80x60 frame of a busy arena at a few milliseconds.
+closed form.
+
+A frame costs what is in view, not pixels x objects.  The floor and sky depend only on each
+pixel's ray, never on the pose, so they are one cached image per camera.  Objects outside the
+view pyramid are culled.  The front faces of the remaining boxes are clipped to a near plane,
+projected, scan converted and filled flat-shaded; a robot body (a cylinder: curved outline,
+shade varying across its side) is ray cast over the pixels of its own image bounding box only.
+A pixel shows a surface when the ray through its centre meets it, as in a ray caster, so that
+a cube's lowest row and its run of pixels there, which the robots read distances from, come
+out exactly.  Visibility is a painter's algorithm: the arena border first (from inside a convex
+arena it hides nothing), then the objects in an order in which nothing is drawn after an object
+in front of it.  Camera noise is a window into a seeded bank of noise frames, picked with two
+draws from the robot's generator.
 """
 
 from __future__ import annotations
 
+import heapq
 import math
-from dataclasses import dataclass
-from functools import lru_cache
+from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
 
+import cv2
 import numpy as np
 
-from world.model import FLOOR_RGB, CameraModel
+from world.model import FLOOR_RGB, WALL_RGB, CameraModel
+from world.physics import WALL_RADIUS
 
 _EPS_T = 1e-9
 """Smallest ray parameter counted as a hit, so a surface through the optical centre is not seen."""
@@ -32,6 +45,25 @@ _AMBIENT = 0.75
 """Shade of a face turned away from the light; a lit top face gets 1.0."""
 _FLOOR_FADE_PER_M = 0.25
 """Floor brightness is divided by (1 + fade * distance): a faint depth cue that adds no hue."""
+_NEAR_M = 1e-3
+"""Depth of the near plane that faces are clipped against before projection (walls reach behind
+the camera).  Nothing solid comes this close to a camera inside its own robot's body."""
+_NOISE_FRAMES = 32
+_NOISE_MARGIN = 16
+"""The noise bank holds 32 frames, each 16 pixels wider and taller than the image: a frame's
+noise is one of 32 * 17 * 17 windows."""
+_NOISE_SEED = 0x5EED_CA3E
+
+_BOX_FACES = np.array([[0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7], [4, 5, 6, 7]])
+"""A box's side faces 0..3 (outward along +y, -x, -y, +x of its own frame) and its top, as
+corner indices: corners 0..3 go counter-clockwise round the footprint on the floor, 4..7 are
+above them."""
+_FOOTPRINT = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+"""Footprint corners 0..3 in units of a box's half sizes."""
+_PRISM_EDGES = np.array(
+    [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 7], [7, 4], [0, 4], [1, 5], [2, 6], [3, 7]]
+)
+"""The 12 edges of a box whose corners are numbered as for `_BOX_FACES`."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +81,11 @@ class Scene:
     floor_rgb: tuple[int, int, int] = FLOOR_RGB
     sky_rgb: tuple[int, int, int] = (40, 40, 60)
     """Seen by rays that hit nothing (not reached in a walled arena with a down-tilted camera)."""
+    arena: tuple[float, float, float] | None = None
+    """(width, height, wall_height) of a border of walls round [0, width] x [0, height], each
+    `world.physics.WALL_RADIUS` thick outside it, or None.  It is drawn before everything else,
+    which is right for a camera inside the arena, so boxes and cylinders must lie inside it."""
+    arena_rgb: tuple[int, int, int] = WALL_RGB
 
     def __post_init__(self) -> None:
         """Reject mis-shaped arrays here, where the mistake is made, not deep inside `render`."""
@@ -59,6 +96,12 @@ class Scene:
                 raise ValueError(
                     f"Scene.{name} has shape {np.shape(getattr(self, name))}, expected {shape}"
                 )
+
+    @cached_property
+    def _geometry(self) -> _Geometry:
+        """What every camera needs of this scene, worked out once: one scene serves each robot
+        in a physics step."""
+        return _Geometry(self)
 
 
 def camera_pose(
@@ -101,45 +144,187 @@ def render(
 ) -> np.ndarray:
     """Return a (camera.height, camera.width, 3) uint8 RGB image; row 0 is the top of the image.
 
-    Only rays entering a surface from outside count, and a cylinder whose footprint contains the
-    camera is the body carrying it, so it is never seen: one scene can serve every robot's camera.
+    Only surfaces facing the camera are seen, and a cylinder whose footprint contains the camera
+    is the body carrying it, so it is never drawn: one scene can serve every robot's camera.
     """
     if not (math.isfinite(noise_sigma) and noise_sigma >= 0.0):
         raise ValueError(f"noise_sigma must be finite and >= 0, not {noise_sigma}")
     if noise_sigma > 0.0 and rng is None:
         raise ValueError("camera noise needs an rng (noise_sigma > 0 and rng is None)")
-    origin = np.array(camera_pose(camera, x, y, theta))
-    rays = _world_rays(camera, theta)
-    c, s = math.cos(theta), math.sin(theta)
-    lamp = (c * _LAMP[0] - s * _LAMP[1], s * _LAMP[0] + c * _LAMP[1])
-    boxes = _in_view(
-        camera,
-        origin,
-        theta,
-        scene.boxes,
-        np.hypot(scene.boxes[:, 3], scene.boxes[:, 4]),
-        scene.boxes[:, 5],
-    )
-    cylinders = _in_view(
-        camera, origin, theta, scene.cylinders, scene.cylinders[:, 2], scene.cylinders[:, 3]
-    )
-    hits = [
-        _hit_floor(origin, rays, scene.floor_rgb),
-        _hit_boxes(origin, rays, lamp, scene.boxes[boxes], scene.box_rgb[boxes]),
-        _hit_cylinders(
-            origin, rays, lamp, scene.cylinders[cylinders], scene.cylinder_rgb[cylinders]
-        ),
-    ]
-    t = np.stack([hit[0] for hit in hits])
-    colours = np.stack([hit[1] for hit in hits])
-    nearest = np.argmin(t, axis=0)
-    pixels = np.arange(rays.shape[1])
-    image = colours[nearest, pixels]
-    image[np.isinf(t[nearest, pixels])] = scene.sky_rgb
+    view = _View(camera, x, y, theta)
+    geometry = scene._geometry
+    image = _floor_image(camera, scene.floor_rgb, scene.sky_rgb).copy()
+    seen = view.in_view(geometry.centres, geometry.radii)
+    m = len(scene.boxes)
+    raster = _Raster(view, geometry, seen[:m])
+    items = raster.items(geometry) + _cylinder_items(view, geometry, seen[m:])
+    raster.paint(image, -1)
+    for item in _draw_order(items, view.origin[:2]):
+        item.paint(image, view, geometry)
     if noise_sigma > 0.0 and rng is not None:
-        image += rng.normal(0.0, noise_sigma, image.shape)
-    image = np.clip(np.rint(image), 0.0, 255.0).astype(np.uint8)
-    return image.reshape(camera.height, camera.width, 3)
+        image = _add_noise(image, _noise_bank(camera, noise_sigma), rng)
+    return image
+
+
+class _View:
+    """One camera pose: the world-to-image projection, the lamp, and culling."""
+
+    def __init__(self, camera: CameraModel, x: float, y: float, theta: float) -> None:
+        self.camera = camera
+        self.origin = camera_pose(camera, x, y, theta)
+        self.theta = theta
+        c, s = math.cos(theta), math.sin(theta)
+        tilt = math.radians(camera.tilt_down_deg)
+        ct, st = math.cos(tilt), math.sin(tilt)
+        # Camera axes in world coordinates, as in `_camera_frame_rays`: right is -left, depth
+        # (the optical axis) is forward*cos(tilt) - up*sin(tilt), down completes them.
+        self.axes = np.array([[s, -c, 0.0], [-st * c, -st * s, -ct], [ct * c, ct * s, -st]])
+        self.lamp = (c * _LAMP[0] - s * _LAMP[1], s * _LAMP[0] + c * _LAMP[1])
+        self.position = np.array(self.origin)
+
+    def to_camera(self, points: np.ndarray) -> np.ndarray:
+        """(..., 3) world points as (..., 3) camera coordinates (right, down, depth)."""
+        return np.asarray((points - self.position) @ self.axes.T)
+
+    def in_view(self, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """Mask of the bounding spheres that reach into the view pyramid: conservative, it never
+        drops a visible object."""
+        forward, left, up = _frustum_normals(self.camera).T
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        normals = np.array([c * forward - s * left, s * forward + c * left, up])
+        return np.asarray(((centres - self.position) @ normals).min(axis=1) >= -radii)
+
+
+class _Geometry:
+    """A scene's objects in the forms the renderer uses, worked out once per scene.
+
+    Every face that could be drawn is in one table: each box's four sides and top, then the
+    arena border's inner faces and tops.  A face is seen from the camera if it is in front of
+    its plane, normal . camera > offset, which is the same test for all of them.
+    """
+
+    def __init__(self, scene: Scene) -> None:
+        boxes, cylinders = scene.boxes, scene.cylinders
+        m = len(boxes)
+        cx, cy, theta, half_x, half_y, height = boxes.T
+        self.centres = np.concatenate(
+            [
+                np.stack([cx, cy, height / 2.0], axis=1),
+                np.stack([cylinders[:, 0], cylinders[:, 1], cylinders[:, 3] / 2.0], axis=1),
+            ]
+        )
+        self.radii = np.concatenate(
+            [
+                np.hypot(np.hypot(half_x, half_y), height / 2.0),
+                np.hypot(cylinders[:, 2], cylinders[:, 3] / 2.0),
+            ]
+        )
+        c, s = np.cos(theta), np.sin(theta)
+        local = _FOOTPRINT * np.stack([half_x, half_y], axis=1)[:, None]
+        footprint = np.stack(
+            [
+                cx[:, None] + c[:, None] * local[..., 0] - s[:, None] * local[..., 1],
+                cy[:, None] + s[:, None] * local[..., 0] + c[:, None] * local[..., 1],
+            ],
+            axis=-1,
+        )
+        solid = np.concatenate(
+            [
+                np.concatenate([footprint, np.zeros((m, 4, 1))], axis=2),
+                np.concatenate([footprint, np.repeat(height[:, None, None], 4, axis=1)], axis=2),
+            ],
+            axis=1,
+        )
+        # Outward normals of sides 0..3 and the top; a side is seen if normal . camera >
+        # normal . centre + half size, the top if the camera is higher.
+        zero, one = np.zeros(m), np.ones(m)
+        plane = np.stack(
+            [[-s, c, zero], [-c, -s, zero], [s, -c, zero], [c, s, zero], [zero, zero, one]]
+        )
+        halves = np.stack([half_y, half_x, half_y, half_x])
+        offset = np.concatenate(
+            [np.einsum("kdm,dm->km", plane[:4, :2], boxes[:, :2].T) + halves, [height]]
+        )
+        # Face shades use the normals the ray caster computes, from float32 angles.
+        c32, s32 = np.cos(theta.astype(np.float32)), np.sin(theta.astype(np.float32))
+        normals32 = np.stack([[-s32, c32], [-c32, -s32], [s32, -c32], [c32, s32], [c32, s32]])
+        corners = [solid[:, _BOX_FACES].reshape(-1, 4, 3)]
+        planes = [np.moveaxis(plane, 2, 0).reshape(-1, 3)]
+        offsets = [offset.T.ravel()]
+        shade_normals = [np.moveaxis(normals32, 2, 0).reshape(-1, 2)]
+        top = [np.tile([False] * 4 + [True], m)]
+        rgb = [np.repeat(scene.box_rgb.astype(np.float64), 5, axis=0)]
+        owner = [np.repeat(np.arange(m), 5)]
+        if scene.arena is not None:
+            b_corners, b_planes, b_offsets = _border(scene.arena)
+            corners.append(b_corners)
+            planes.append(b_planes)
+            offsets.append(b_offsets)
+            shade_normals.append(b_planes[:, :2].astype(np.float32))
+            top.append(np.array([False] * 4 + [True] * 4))
+            rgb.append(np.tile(np.asarray(scene.arena_rgb, dtype=np.float64), (8, 1)))
+            owner.append(np.full(8, -1))
+        self.face_corners = np.concatenate(corners)
+        """(N, 4, 3) world corners, counter-clockwise round the outward normal."""
+        self.face_planes = np.concatenate(planes)
+        self.face_offsets = np.concatenate(offsets)
+        self.face_normals32 = np.concatenate(shade_normals)
+        """(N, 2) float32 horizontal normals of the sides, for shading."""
+        self.face_top = np.concatenate(top)
+        self.face_rgb = np.concatenate(rgb)
+        self.face_owner = np.concatenate(owner)
+        """(N,) index of the box a face belongs to, -1 for the border."""
+        self.footprints = [
+            _Footprint(tuple(map(tuple, f)), (x, y), 0.0)
+            for f, x, y in zip(footprint.tolist(), cx.tolist(), cy.tolist(), strict=True)
+        ]
+        self.cylinders = cylinders.tolist()
+        self.cylinders32 = cylinders.astype(np.float32)
+        self.cylinder_rgb32 = scene.cylinder_rgb.astype(np.float32)
+
+
+def _border(arena: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The border walls' inner faces (each only as long as the arena's side, so neighbours do
+    not overlap at the corners), then their tops: (8, 4, 3) world corners counter-clockwise
+    round the normal facing the arena or up, (8, 3) those normals, (8,) plane offsets."""
+    w, h, wall = arena
+    t = WALL_RADIUS
+    inner = [
+        ((w, 0.0), (0.0, 0.0), (0.0, 1.0), 0.0),
+        ((0.0, h), (w, h), (0.0, -1.0), -h),
+        ((0.0, 0.0), (0.0, h), (1.0, 0.0), 0.0),
+        ((w, h), (w, 0.0), (-1.0, 0.0), -w),
+    ]
+    tops = [(-t, -t, w + t, 0.0), (-t, h, w + t, h + t), (-t, 0.0, 0.0, h), (w, 0.0, w + t, h)]
+    corners = [
+        [[x0, y0, 0.0], [x1, y1, 0.0], [x1, y1, wall], [x0, y0, wall]]
+        for (x0, y0), (x1, y1), _, _ in inner
+    ] + [
+        [[xa, ya, wall], [xb, ya, wall], [xb, yb, wall], [xa, yb, wall]] for xa, ya, xb, yb in tops
+    ]
+    planes = [[nx, ny, 0.0] for _, _, (nx, ny), _ in inner] + [[0.0, 0.0, 1.0]] * 4
+    offsets = [offset for _, _, _, offset in inner] + [wall] * 4
+    return np.array(corners), np.array(planes), np.array(offsets)
+
+
+@lru_cache(maxsize=16)
+def _floor_image(
+    camera: CameraModel, floor_rgb: tuple[int, int, int], sky_rgb: tuple[int, int, int]
+) -> np.ndarray:
+    """The frame with no objects: faded floor where a pixel's ray points down, sky elsewhere.
+
+    A unit ray meets the floor at mount_height / -ray_z whatever the robot's pose, so this is
+    computed once per camera (read-only, so no caller can corrupt the cache).
+    """
+    dz = _camera_rays(camera)[2]
+    with np.errstate(divide="ignore"):
+        t = np.where(dz < 0.0, np.float64(camera.mount_height_m) / -dz, np.inf).astype(np.float32)
+    colour = np.asarray(floor_rgb, dtype=np.float32) / (1.0 + _FLOOR_FADE_PER_M * t)[:, None]
+    colour[np.isinf(t)] = sky_rgb
+    image = np.clip(np.rint(colour), 0.0, 255.0).astype(np.uint8)
+    image = image.reshape(camera.height, camera.width, 3)
+    image.setflags(write=False)
+    return image
 
 
 def _camera_frame_rays(camera: CameraModel, right: np.ndarray, down: np.ndarray) -> np.ndarray:
@@ -158,12 +343,8 @@ def _camera_frame_rays(camera: CameraModel, right: np.ndarray, down: np.ndarray)
 
 @lru_cache(maxsize=16)
 def _camera_rays(camera: CameraModel) -> np.ndarray:
-    """(3, N) float32 unit ray per pixel centre (row-major), in the frame of `_camera_frame_rays`.
-
-    Cached per camera model because the rays depend only on intrinsics and tilt, not on the pose;
-    read-only so no caller can corrupt the cache.  Pixels run along the last axis so that the
-    objects x pixels arithmetic below has long, fast inner loops.
-    """
+    """(3, N) float32 unit ray per pixel centre (row-major), in the frame of `_camera_frame_rays`;
+    cached per camera model and read-only."""
     rows, cols = np.mgrid[0 : camera.height, 0 : camera.width]
     rays = _camera_frame_rays(
         camera, cols.ravel() + 0.5 - camera.width / 2.0, rows.ravel() + 0.5 - camera.height / 2.0
@@ -190,33 +371,14 @@ def _frustum_normals(camera: CameraModel) -> np.ndarray:
     return normals
 
 
-def _world_rays(camera: CameraModel, theta: float) -> np.ndarray:
-    """(3, N) float32 unit pixel rays in the world frame for a robot heading `theta`."""
-    forward, left, up = _camera_rays(camera)
-    c, s = np.float32(math.cos(theta)), np.float32(math.sin(theta))
-    return np.stack([c * forward - s * left, s * forward + c * left, up])
+def _side_shade(nx: np.ndarray, ny: np.ndarray, lamp: tuple[float, float]) -> np.ndarray:
+    """Lambert-like brightness in [_AMBIENT, 1) of a vertical face with unit normal (nx, ny).
 
-
-def _in_view(
-    camera: CameraModel,
-    origin: np.ndarray,
-    theta: float,
-    objects: np.ndarray,
-    flat_radius: np.ndarray,
-    height: np.ndarray,
-) -> np.ndarray:
-    """Mask of objects whose bounding sphere reaches into the camera's view pyramid.
-
-    Culling these before the objects x pixels work is what keeps a frame cheap: most cubes in an
-    arena are beside, behind, or too low and far for the down-tilted camera.  Conservative: it
-    never drops a visible object.  `flat_radius` bounds the object's footprint about its centre.
+    `lamp` is the world xy part of the unit lamp direction.  Scaled so that a top face would get
+    exactly 1; it multiplies all three channels alike, so shading changes brightness, never hue.
     """
-    forward, left, up = _frustum_normals(camera).T
-    c, s = math.cos(theta), math.sin(theta)
-    normals = np.stack([c * forward - s * left, s * forward + c * left, up], axis=1)
-    centres = np.stack([objects[:, 0], objects[:, 1], height / 2.0], axis=1) - origin
-    radius = np.hypot(flat_radius, height / 2.0)
-    return np.asarray(np.all(centres @ normals.T >= -radius[:, None], axis=1))
+    lit = (nx * lamp[0] + ny * lamp[1]) / _LAMP[2]
+    return np.asarray(_AMBIENT + (1.0 - _AMBIENT) * np.minimum(np.maximum(lit, 0.0), 1.0))
 
 
 def _invert(d: np.ndarray) -> np.ndarray:
@@ -226,183 +388,410 @@ def _invert(d: np.ndarray) -> np.ndarray:
     return np.clip(d, -_BIG, _BIG, out=d)
 
 
-def _side_shade(nx: np.ndarray, ny: np.ndarray, lamp: tuple[float, float]) -> np.ndarray:
-    """Lambert-like brightness in [_AMBIENT, 1) of a vertical face with unit normal (nx, ny).
+# box faces -------------------------------------------------------------------------------------
+class _Raster:
+    """Scan conversion of all the faces of a frame at once.
 
-    `lamp` is the world xy part of the unit lamp direction.  Scaled so that a top face would get
-    exactly 1; it multiplies all three channels alike, so shading changes brightness, never hue.
+    Pixel (col, row) shows a face if its centre lies inside the face's image, as in a ray
+    caster.  cv2.fillConvexPoly is not given the faces themselves: it fills every pixel whose
+    centre is within about half a pixel of the polygon (it rounds each row's ends from vertices
+    snapped to rows, and also draws the outline), which moved a cube's bottom run by a pixel
+    in a quarter of arena frames even with the polygon shrunk to compensate.  Each row's first
+    and last pixel inside a face is computed here instead, and cv2 fills the staircase polygon
+    through those pixel centres, with steps along rows and columns, which it fills exactly.
+    Rows that share no column with the next one (a sliver thinner than a pixel) start a new
+    staircase.
     """
-    lit = (nx * lamp[0] + ny * lamp[1]) / _LAMP[2]
-    return np.asarray(_AMBIENT + (1.0 - _AMBIENT) * np.clip(lit, 0.0, 1.0))
+
+    def __init__(self, view: _View, geometry: _Geometry, seen: np.ndarray) -> None:
+        camera = view.camera
+        width, height = camera.width, camera.height
+        self.runs: dict[int, list[tuple[tuple[int, int, int], np.ndarray]]] = {}
+        """Per owner (-1 for the border), its faces' staircases: (colour, vertices)."""
+        facing = geometry.face_planes @ view.position > geometry.face_offsets
+        facing &= np.concatenate((seen, [True]))[geometry.face_owner]
+        chosen = np.flatnonzero(facing)
+        if len(chosen) == 0:
+            return
+        owners = geometry.face_owner[chosen].tolist()
+        normals = geometry.face_normals32[chosen]
+        shade = np.where(
+            geometry.face_top[chosen], 1.0, _side_shade(normals[:, 0], normals[:, 1], view.lamp)
+        )
+        colours = np.rint(geometry.face_rgb[chosen] * shade[:, None]).astype(np.int64).tolist()
+        x, y = _image_polygons(view, view.to_camera(geometry.face_corners[chosen]))
+        k, n = x.shape
+        nxt = _NEXT[k]
+        ex, ey = x[nxt] - x, y[nxt] - y
+        # Faces are wound counter-clockwise round their outward normals, so a face in front
+        # of the camera is clockwise in the image (rows grow downward): its inside is right of
+        # each edge.  A row's run is bounded on the left by the edges going down (ey > 0), on
+        # the right by those going up, where the edge's line crosses the row; level edges
+        # bound only the rows, which are already those the face spans.  Per face and edge:
+        # the line's column at row 0, its columns per row, for the left and the right bound
+        # (-inf and inf for edges that are not one).
+        edges = np.empty((3, k, n))
+        np.divide(ex, ey + (ey == 0.0), out=edges[0])
+        crossing = x - edges[0] * y
+        edges[1] = np.where(ey > 0.0, crossing, -np.inf)
+        edges[2] = np.where(ey < 0.0, crossing, np.inf)
+        top, bottom = np.ceil(y.min(axis=0)), np.floor(y.max(axis=0))
+        first = np.maximum(top, 0.0).astype(np.int64)
+        counts = np.maximum(np.minimum(bottom, height - 1.0).astype(np.int64) - first + 1, 0)
+        # One entry per face and row it spans.
+        face = np.repeat(np.arange(n), counts)
+        if len(face) == 0:
+            return
+        start = np.cumsum(counts) - counts
+        row = np.arange(len(face)) + np.repeat(first - start, counts)
+        per_row = edges[:, :, face]
+        col = per_row[0] * row
+        lo = np.minimum(np.ceil((col + per_row[1]).max(axis=0)), width).astype(np.int32)
+        hi = np.maximum(np.floor((col + per_row[2]).min(axis=0)), -1.0).astype(np.int32)
+        np.maximum(lo, 0, out=lo)
+        np.minimum(hi, width - 1, out=hi)
+        # Staircase corners: each row's end, then the corner stepping to the next row's end
+        # along the inside of both rows; left ends top down, right ends likewise.
+        row = row.astype(np.int32)
+        lo_next, hi_next = np.concatenate((lo[1:], lo[:1])), np.concatenate((hi[1:], hi[:1]))
+        left_ends = np.empty((len(face), 4), dtype=np.int32)
+        left_ends[:, 0], left_ends[:, 1] = lo, row
+        np.maximum(lo, lo_next, out=left_ends[:, 2])
+        np.add(row, lo_next <= lo, out=left_ends[:, 3])
+        right_ends = np.empty((len(face), 4), dtype=np.int32)
+        right_ends[:, 0], right_ends[:, 1] = hi, row
+        np.minimum(hi, hi_next, out=right_ends[:, 2])
+        np.add(row, hi_next >= hi, out=right_ends[:, 3])
+        left_ends, right_ends = left_ends.reshape(-1, 2), right_ends.reshape(-1, 2)
+        # A staircase runs over consecutive rows of a face that have pixels and share a column.
+        filled = lo <= hi
+        joined = filled & (lo_next <= hi) & (lo <= hi_next)
+        joined[:-1] &= (face[:-1] == face[1:]) & filled[1:]
+        joined[-1] = False
+        ends = np.flatnonzero(filled & ~joined).tolist()
+        starts = np.flatnonzero(filled & ~np.concatenate(([False], joined[:-1]))).tolist()
+        face_list = face.tolist()
+        for a, b in zip(starts, ends, strict=True):
+            f = face_list[a]
+            stairs = np.concatenate(
+                (left_ends[2 * a : 2 * b + 1], right_ends[2 * a : 2 * b + 1][::-1])
+            )
+            self.runs.setdefault(owners[f], []).append((tuple(colours[f]), stairs))
+
+    def items(self, geometry: _Geometry) -> list[_Item]:
+        """The boxes with pixels to fill."""
+        return [
+            _Item(geometry.footprints[owner], runs=runs)
+            for owner, runs in self.runs.items()
+            if owner >= 0
+        ]
+
+    def paint(self, image: np.ndarray, owner: int) -> None:
+        for rgb, stairs in self.runs.get(owner, ()):
+            cv2.fillConvexPoly(image, stairs, rgb)
 
 
-def _nearest(t_all: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per pixel (column), the smallest ray parameter over objects (rows) and its object index.
-
-    Equality against the minimum is used instead of argmin along axis 0, which is several
-    times slower in numpy for this layout.
-    """
-    t = t_all.min(axis=0)
-    return t, np.argmax(t_all == t, axis=0)
+_NEXT = {4: np.array([1, 2, 3, 0]), 5: np.array([1, 2, 3, 4, 0])}
 
 
-def _hit_floor(
-    origin: np.ndarray, rays: np.ndarray, rgb: tuple[int, int, int]
-) -> tuple[np.ndarray, np.ndarray]:
-    """Distance to the floor plane z=0 per ray (inf when looking up) and the floor colour there."""
-    dz = rays[2]
-    with np.errstate(divide="ignore"):
-        t = np.where(dz < 0.0, origin[2] / -dz, np.inf).astype(np.float32)
-    colour = np.asarray(rgb, dtype=np.float32) / (1.0 + _FLOOR_FADE_PER_M * t)[:, None]
-    return t, colour
+def _image_polygons(view: _View, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Image columns and rows, each (k, F), of (F, 4, 3) camera-space convex quadrilaterals,
+    clipped to the near plane first; k is 5 if any needed clipping (shorter ones repeat their
+    last vertex), and a face wholly behind the near plane becomes a point above the image,
+    covering no pixel."""
+    cut = np.flatnonzero(corners[..., 2].min(axis=1) < _NEAR_M).tolist()
+    gone = []
+    if cut:
+        clipped = np.empty((len(corners), 5, 3))
+        clipped[:, :4] = corners
+        clipped[:, 4] = corners[:, 3]
+        for i in cut:
+            kept = _clip_near(corners[i].tolist())
+            if len(kept) >= 3:
+                clipped[i] = kept + kept[-1:] * (5 - len(kept))
+            else:
+                clipped[i] = (0.0, 0.0, 1.0)
+                gone.append(i)
+        corners = clipped
+    camera = view.camera
+    right, down, depth = corners.T
+    scale = camera.focal_px / depth
+    cols = right * scale + (camera.width / 2.0 - 0.5)
+    rows = down * scale + (camera.height / 2.0 - 0.5)
+    rows[:, gone] = -1.0
+    return cols, rows
 
 
-def _clip_slab(
-    near: np.ndarray,
-    far: np.ndarray,
-    centre: np.ndarray,
-    half: np.ndarray,
-    inv: np.ndarray,
-    mid: np.ndarray,
-    span: np.ndarray,
+def _clip_near(polygon: list[list[float]]) -> list[list[float]]:
+    """The part of a convex polygon (camera coordinates, in order) at depth >= _NEAR_M
+    (Sutherland-Hodgman against one plane)."""
+    out = []
+    for p, q in zip(polygon, polygon[1:] + polygon[:1], strict=True):
+        if p[2] >= _NEAR_M:
+            out.append(p)
+        if (p[2] >= _NEAR_M) != (q[2] >= _NEAR_M):
+            t = (p[2] - _NEAR_M) / (p[2] - q[2])
+            out.append([p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1]), _NEAR_M])
+    return out
+
+
+# cylinders -------------------------------------------------------------------------------------
+def _cylinder_items(view: _View, geometry: _Geometry, seen: np.ndarray) -> list[_Item]:
+    """The cylinders in view, except one whose footprint contains the camera (its own body)."""
+    ox, oy, _ = view.origin
+    items = []
+    for i in np.flatnonzero(seen).tolist():
+        cx, cy, radius, height = geometry.cylinders[i]
+        if (ox - cx) ** 2 + (oy - cy) ** 2 > radius * radius:
+            bbox = _cylinder_bbox(view, cx, cy, radius, height)
+            if bbox is not None:
+                items.append(_Item(_Footprint((), (cx, cy), radius), cylinder=(i, bbox)))
+    return items
+
+
+def _cylinder_bbox(
+    view: _View, cx: float, cy: float, radius: float, height: float
+) -> tuple[int, int, int, int] | None:
+    """Pixel box (col0, row0, col1, row1) holding the image of a square prism round the
+    cylinder, clipped to the near plane and to the image; None if it misses the image."""
+    camera = view.camera
+    r = radius * 1.001
+    corners = [
+        [cx + dx, cy + dy, z]
+        for z in (0.0, height)
+        for dx, dy in ((r, r), (-r, r), (-r, -r), (r, -r))
+    ]
+    cam = view.to_camera(np.array(corners)).tolist()
+    points = [p for p in cam if p[2] >= _NEAR_M]
+    if len(points) < 8:
+        for i, j in _PRISM_EDGES.tolist():
+            p, q = cam[i], cam[j]
+            if (p[2] >= _NEAR_M) != (q[2] >= _NEAR_M):
+                t = (p[2] - _NEAR_M) / (p[2] - q[2])
+                points.append([p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1]), _NEAR_M])
+    if not points:
+        return None
+    f = camera.focal_px
+    cols = [f * p[0] / p[2] + camera.width / 2.0 - 0.5 for p in points]
+    rows = [f * p[1] / p[2] + camera.height / 2.0 - 0.5 for p in points]
+    col0, row0 = max(math.floor(min(cols)), 0), max(math.floor(min(rows)), 0)
+    col1 = min(math.ceil(max(cols)), camera.width - 1)
+    row1 = min(math.ceil(max(rows)), camera.height - 1)
+    if col1 < col0 or row1 < row0:
+        return None
+    return col0, row0, col1, row1
+
+
+def _draw_cylinder(
+    image: np.ndarray, view: _View, geometry: _Geometry, i: int, bbox: tuple[int, int, int, int]
 ) -> None:
-    """Narrow the ray intervals [near, far] in place to the slab |s - centre| <= half.
+    """Ray cast cylinder `i`, side and top disc, over the pixels of `bbox`, as the ray caster
+    does, in float32, but in the robot's frame: there the pixel rays are fixed, so their
+    horizontal lengths and the like are worked out once per camera."""
+    col0, row0, col1, row1 = bbox
+    block = (slice(row0, row1 + 1), slice(col0, col1 + 1))
+    forward, left, up, inv_a, inv_up = (a[block] for a in _robot_rays(view.camera))
+    cx, cy, radius, height = geometry.cylinders[i]
+    c, s = math.cos(view.theta), math.sin(view.theta)
+    ox, oy, oz = view.origin
+    # The camera relative to the cylinder's axis, in the robot frame (forward, left).
+    qf, ql = (ox - cx) * c + (oy - cy) * s, (oy - cy) * c - (ox - cx) * s
+    half_b = qf * forward + ql * left
+    disc = half_b * half_b - np.float32(qf * qf + ql * ql - radius * radius) / inv_a
+    t = (np.sqrt(np.maximum(disc, 0.0)) + half_b) * -inv_a
+    z = t * up + np.float32(oz)
+    t[(disc < 0.0) | (z < 0.0) | (z > height) | (t <= _EPS_T)] = np.inf
+    on_top = None
+    if oz > height:
+        t_top = np.float32(height - oz) * inv_up
+        hx, hy = t_top * forward + qf, t_top * left + ql
+        on_top = (hx * hx + hy * hy <= np.float32(radius * radius)) & (t_top > _EPS_T)
+        on_top &= t_top <= t
+        t[on_top] = t_top[on_top]
+    hit = np.isfinite(t)
+    t[~hit] = 0.0
+    shade = _side_shade((qf + t * forward) / radius, (ql + t * left) / radius, _LAMP[:2])
+    if on_top is not None:
+        shade[on_top] = 1.0
+    colour = np.rint(geometry.cylinder_rgb32[i] * shade[hit][:, None]).astype(np.uint8)
+    image[block][hit] = colour
 
-    `inv` is 1 / (ray component along the slab axis) and `centre` the slab centre relative to the
-    camera, so entry and exit are centre*inv -/+ half*|inv|.  `mid` and `span` are scratch: the
-    objects x pixels work is done in a few reused buffers because faulting in fresh pages for
-    every temporary costs more than the arithmetic.
-    """
-    np.multiply(centre, inv, out=mid)
-    np.abs(inv, out=span)
-    span *= half
-    mid -= span
-    np.maximum(near, mid, out=near)
-    span *= 2.0
-    mid += span
-    np.minimum(far, mid, out=far)
 
-
-def _hit_boxes(
-    origin: np.ndarray,
-    rays: np.ndarray,
-    lamp: tuple[float, float],
-    boxes: np.ndarray,
-    rgb: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest box entry per ray (slab test in each box's frame, boxes x pixels) and its colour."""
-    n = rays.shape[1]
-    if len(boxes) == 0:
-        return np.full(n, np.inf, dtype=np.float32), np.zeros((n, 3), dtype=np.float32)
-    cx, cy, bt, half_x, half_y, height = boxes.astype(np.float32).T[:, :, None]
-    cos_b, sin_b = np.cos(bt), np.sin(bt)
-    # Box centre relative to the camera, in the box frame (boxes x 1).
-    ox, oy = cx - np.float32(origin[0]), cy - np.float32(origin[1])
-    centre_x, centre_y = ox * cos_b + oy * sin_b, -ox * sin_b + oy * cos_b
-    centre_z = height / 2 - np.float32(origin[2])
-    dx, dy, dz = rays
-    shape = (len(boxes), n)
-    near = np.full(shape, -np.inf, dtype=np.float32)
-    far = np.full(shape, np.inf, dtype=np.float32)
-    inv, mid, span = (np.empty(shape, dtype=np.float32) for _ in range(3))
-    for centre, half, along, across in (
-        (centre_x, half_x, cos_b, sin_b),
-        (centre_y, half_y, -sin_b, cos_b),
-    ):
-        # Ray component along this box axis: along*dx + across*dy.
-        np.multiply(along, dx, out=inv)
-        np.multiply(across, dy, out=mid)
-        inv += mid
-        _invert(inv)
-        _clip_slab(near, far, centre, half, inv, mid, span)
-    _clip_slab(near, far, centre_z, height / 2, _invert(dz.copy()), mid, span)
-    hit = near <= far
-    hit &= near > _EPS_T
-    near[~hit] = np.inf
-    t, best = _nearest(near)
-    # Shade by the face the hit point lies on, found from its position in the box frame.
-    hit_t = np.where(np.isfinite(t), t, 0.0)
-    c, s = cos_b[best, 0], sin_b[best, 0]
-    rx, ry = hit_t * dx - ox[best, 0], hit_t * dy - oy[best, 0]
-    local_x, local_y = rx * c + ry * s, -rx * s + ry * c
-    z = np.float32(origin[2]) + hit_t * dz
-    face = np.argmax(
-        np.stack(
-            [
-                np.abs(local_x) / half_x[best, 0],
-                np.abs(local_y) / half_y[best, 0],
-                z / height[best, 0],
-            ]
-        ),
-        axis=0,
+@lru_cache(maxsize=16)
+def _robot_rays(camera: CameraModel) -> tuple[np.ndarray, ...]:
+    """(height, width) float32 per pixel: the unit ray's forward, left and up components in the
+    robot frame, 1 / its squared horizontal length, and 1 / up (finite where up is 0); cached
+    per camera and read-only."""
+    forward, left, up = _camera_rays(camera).reshape(3, camera.height, camera.width)
+    arrays = (
+        forward,
+        left,
+        up,
+        (1.0 / np.maximum(forward * forward + left * left, _TINY)).astype(np.float32),
+        _invert(up.copy()),
     )
-    sign_x, sign_y = np.sign(local_x), np.sign(local_y)
-    shade = np.choose(
-        face,
-        [
-            _side_shade(sign_x * c, sign_x * s, lamp),
-            _side_shade(-sign_y * s, sign_y * c, lamp),
-            np.ones(n),
-        ],
-    )
-    colour = rgb[best].astype(np.float32) * shade[:, None]
-    return t, colour
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
 
 
-def _hit_cylinders(
-    origin: np.ndarray,
-    rays: np.ndarray,
-    lamp: tuple[float, float],
-    cylinders: np.ndarray,
-    rgb: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest entry into a vertical cylinder (side or top disc) per ray, and its colour.
+# draw order ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Footprint:
+    """What an object covers on the floor: a convex polygon (`corners`) or a disc (`radius`)."""
 
-    Like `_hit_boxes`, the cylinders x pixels work reuses a few buffers, named by what they hold.
+    corners: tuple[tuple[float, float], ...]
+    centre: tuple[float, float]
+    radius: float
+
+    @cached_property
+    def axes(self) -> list[tuple[float, float]]:
+        """Unit normals of the polygon's edges, one per direction (none for a disc)."""
+        out: list[tuple[float, float]] = []
+        for (x0, y0), (x1, y1) in zip(
+            self.corners, self.corners[1:] + self.corners[:1], strict=True
+        ):
+            n = math.hypot(x1 - x0, y1 - y0)
+            if n == 0.0:
+                continue
+            ax, ay = (y0 - y1) / n, (x1 - x0) / n
+            if all(abs(ax * bx + ay * by) < 1.0 - 1e-9 for bx, by in out):
+                out.append((ax, ay))
+        return out
+
+    def extent(self, ax: float, ay: float) -> tuple[float, float]:
+        """Smallest and largest projection onto the unit direction (ax, ay)."""
+        if not self.corners:
+            mid = self.centre[0] * ax + self.centre[1] * ay
+            return mid - self.radius, mid + self.radius
+        proj = [x * ax + y * ay for x, y in self.corners]
+        return min(proj), max(proj)
+
+
+@dataclass
+class _Item:
+    """An object in view: box faces to fill, or a cylinder to ray cast."""
+
+    footprint: _Footprint
+    runs: list[tuple[tuple[int, int, int], np.ndarray]] = field(default_factory=list)
+    """Staircase polygons of `_Raster` to fill, with their colours."""
+    cylinder: tuple[int, tuple[int, int, int, int]] | None = None
+    """A cylinder's index and the pixel box (col0, row0, col1, row1) to ray cast it over."""
+
+    def paint(self, image: np.ndarray, view: _View, geometry: _Geometry) -> None:
+        for rgb, stairs in self.runs:
+            cv2.fillConvexPoly(image, stairs, rgb)
+        if self.cylinder is not None:
+            _draw_cylinder(image, view, geometry, *self.cylinder)
+
+
+def _draw_order(items: list[_Item], camera_xy: tuple[float, float]) -> list[_Item]:
+    """`items` ordered so that none is drawn after an object in front of it.
+
+    All objects are vertical prisms standing on the floor, so one hides another only if, seen
+    from above, a ray from the camera meets its footprint first.  Of two disjoint convex
+    footprints, the one on the camera's side of a line separating them is in front.  (Ordering
+    by distance alone gets long walls wrong: a cube near a wall's far end is nearer the wall's
+    centre than the camera is.)  Only pairs whose bearings from the camera overlap need
+    telling apart; the rest, and footprints pressed into one another, are drawn far to near.
     """
-    n = rays.shape[1]
-    if len(cylinders) == 0:
-        return np.full(n, np.inf, dtype=np.float32), np.zeros((n, 3), dtype=np.float32)
-    cx, cy, radius, height = cylinders.astype(np.float32).T[:, :, None]
-    px, py = np.float32(origin[0]) - cx, np.float32(origin[1]) - cy
-    oz = np.float32(origin[2])
-    dx, dy, dz = rays
-    shape = (len(cylinders), n)
-    half_b, t_side, scratch, t_top = (np.empty(shape, dtype=np.float32) for _ in range(4))
-    # Side: |p + t d_xy| = r, entering root only, so the origin must be outside the circle.
-    a = dx * dx + dy * dy
-    c = px * px + py * py - radius * radius
-    np.multiply(px, dx, out=half_b)
-    np.multiply(py, dy, out=scratch)
-    half_b += scratch
-    np.multiply(half_b, half_b, out=t_side)
-    np.multiply(c, a, out=scratch)
-    t_side -= scratch
-    side_ok = t_side >= 0.0
-    np.sqrt(np.maximum(t_side, 0.0, out=t_side), out=t_side)
-    t_side += half_b
-    t_side /= -np.maximum(a, _TINY)
-    np.multiply(t_side, dz, out=scratch)
-    scratch += oz
-    side_ok &= (scratch >= 0.0) & (scratch <= height) & (t_side > _EPS_T) & (c > 0.0)
-    t_side[~side_ok] = np.inf
-    # Top disc: only reachable from above, and not from inside the footprint (the camera's own
-    # body); half_b is reused for the hit point's y offset.
-    np.multiply(height - oz, _invert(dz.copy()), out=t_top)
-    np.multiply(t_top, dx, out=scratch)
-    scratch += px
-    scratch *= scratch
-    np.multiply(t_top, dy, out=half_b)
-    half_b += py
-    half_b *= half_b
-    scratch += half_b
-    top_ok = (scratch <= radius * radius) & (t_top > _EPS_T) & (oz > height) & (c > 0.0)
-    t_top[~top_ok] = np.inf
-    t, best = _nearest(np.minimum(t_side, t_top, out=scratch))
-    pixels = np.arange(n)
-    on_top = t_top[best, pixels] <= t_side[best, pixels]
-    hit_t = np.where(np.isfinite(t), t, 0.0)
-    r = radius[best, 0]
-    side = _side_shade((px[best, 0] + hit_t * dx) / r, (py[best, 0] + hit_t * dy) / r, lamp)
-    colour = rgb[best].astype(np.float32) * np.where(on_top, 1.0, side)[:, None]
-    return t, colour
+    sights = [_sight(item.footprint, camera_xy) for item in items]
+    by_distance = sorted(range(len(items)), key=lambda i: -sights[i][0])
+    rank = {i: n for n, i in enumerate(by_distance)}
+    after: list[list[int]] = [[] for _ in items]
+    """after[i]: the items to be drawn after item i."""
+    waiting = [0] * len(items)
+    for n, i in enumerate(by_distance):
+        _, bearing, low, high = sights[i]
+        for j in by_distance[n + 1 :]:
+            _, other, other_low, other_high = sights[j]
+            turn = (other - bearing + math.pi) % (2.0 * math.pi) - math.pi
+            if turn + other_low > high or low > turn + other_high:
+                continue
+            front = _in_front(items[i].footprint, items[j].footprint, camera_xy)
+            if front is not None:
+                back, fore = (j, i) if front else (i, j)
+                after[back].append(fore)
+                waiting[fore] += 1
+    ready = [(rank[i], i) for i in range(len(items)) if waiting[i] == 0]
+    heapq.heapify(ready)
+    order = []
+    while ready:
+        _, i = heapq.heappop(ready)
+        order.append(i)
+        for j in after[i]:
+            waiting[j] -= 1
+            if waiting[j] == 0:
+                heapq.heappush(ready, (rank[j], j))
+    if len(order) < len(items):  # a cycle, which disjoint convex footprints should not form
+        done = set(order)
+        order += [i for i in by_distance if i not in done]
+    return [items[i] for i in order]
+
+
+def _sight(
+    footprint: _Footprint, camera_xy: tuple[float, float]
+) -> tuple[float, float, float, float]:
+    """How a footprint lies from the camera: the distance and bearing of its centre, and the
+    bearings of its ends relative to that (the whole circle if it surrounds the camera)."""
+    cx, cy = camera_xy
+    x, y = footprint.centre
+    distance = math.hypot(x - cx, y - cy)
+    bearing = math.atan2(y - cy, x - cx)
+    if footprint.corners:
+        turns = [
+            (math.atan2(py - cy, px - cx) - bearing + math.pi) % (2.0 * math.pi) - math.pi
+            for px, py in footprint.corners
+        ]
+        low, high = min(turns), max(turns)
+        if high - low < math.pi:
+            return distance, bearing, low, high
+    elif distance > footprint.radius:
+        half = math.asin(footprint.radius / distance)
+        return distance, bearing, -half, half
+    return distance, bearing, -math.pi, math.pi
+
+
+def _in_front(a: _Footprint, b: _Footprint, camera_xy: tuple[float, float]) -> bool | None:
+    """True if `a` may hide `b` from the camera, False if `b` may hide `a`, None if neither can
+    or the footprints overlap.  Two disjoint convex shapes have a separating line perpendicular
+    to one of their edges or, for a disc, to the direction to the other's nearest point."""
+    axes = a.axes + b.axes
+    for disc, other in ((a, b), (b, a)):
+        if not disc.corners:
+            x, y = disc.centre
+            points = other.corners or (other.centre,)
+            px, py = min(points, key=lambda p: (p[0] - x) ** 2 + (p[1] - y) ** 2)
+            n = math.hypot(px - x, py - y)
+            if n > 0.0:
+                axes.append(((px - x) / n, (py - y) / n))
+    for ax, ay in axes:
+        a_lo, a_hi = a.extent(ax, ay)
+        b_lo, b_hi = b.extent(ax, ay)
+        cam = camera_xy[0] * ax + camera_xy[1] * ay
+        if a_hi < b_lo:
+            return False if cam >= b_lo else (True if cam <= a_hi else None)
+        if b_hi < a_lo:
+            return True if cam >= a_lo else (False if cam <= b_hi else None)
+    return None
+
+
+# noise -----------------------------------------------------------------------------------------
+@lru_cache(maxsize=16)
+def _noise_bank(camera: CameraModel, sigma: float) -> np.ndarray:
+    """(frames, height + margin, width + margin, 3) int16 rounded Gaussian noise of standard
+    deviation `sigma`, the same in every run (fixed seed); read-only."""
+    rng = np.random.default_rng(_NOISE_SEED)
+    shape = (_NOISE_FRAMES, camera.height + _NOISE_MARGIN, camera.width + _NOISE_MARGIN, 3)
+    bank = np.rint(rng.normal(0.0, sigma, shape)).astype(np.int16)
+    bank.setflags(write=False)
+    return bank
+
+
+def _add_noise(image: np.ndarray, bank: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """`image` plus a window of the noise bank picked with `rng`, clipped to 0..255."""
+    height, width = image.shape[:2]
+    frame = int(rng.integers(bank.shape[0]))
+    row, col = rng.integers(_NOISE_MARGIN + 1, size=2).tolist()
+    noise = bank[frame, row : row + height, col : col + width]
+    return np.clip(image + noise, 0, 255).astype(np.uint8)

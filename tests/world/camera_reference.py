@@ -3,11 +3,13 @@ against (tests/world/test_camera_agreement.py) and timed against (benchmarks/cam
 
 Every pixel's ray is intersected with every object in view (objects x pixels numpy
 broadcasting) and the nearest hit per pixel is kept, so it has no draw-order or pixel-coverage
-rules of its own to get wrong.
+rules of its own to get wrong.  It knows nothing of `Scene.arena`: `with_border_boxes` turns the
+arena border into the four boxes it stood for.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from functools import lru_cache
 
@@ -15,6 +17,7 @@ import numpy as np
 
 from world.camera import Scene
 from world.model import CameraModel
+from world.physics import WALL_RADIUS
 
 _EPS_T = 1e-9
 """Smallest ray parameter counted as a hit, so a surface through the optical centre is not seen."""
@@ -363,3 +366,24 @@ def _hit_cylinders(
     side = _side_shade((px[best, 0] + hit_t * dx) / r, (py[best, 0] + hit_t * dy) / r, lamp)
     colour = rgb[best].astype(np.float32) * np.where(on_top, 1.0, side)[:, None]
     return t, colour
+
+
+def with_border_boxes(scene: Scene) -> Scene:
+    """`scene` with its arena border as four boxes (as thick as the physics walls, reaching past
+    the corners), the way the reference renderer needs it; unchanged if it has no arena."""
+    if scene.arena is None:
+        return scene
+    w, h, wh = scene.arena
+    t = WALL_RADIUS
+    border = [
+        (w / 2, -t / 2, 0.0, w / 2 + t, t / 2, wh),
+        (w / 2, h + t / 2, 0.0, w / 2 + t, t / 2, wh),
+        (-t / 2, h / 2, 0.0, t / 2, h / 2 + t, wh),
+        (w + t / 2, h / 2, 0.0, t / 2, h / 2 + t, wh),
+    ]
+    return dataclasses.replace(
+        scene,
+        boxes=np.concatenate([scene.boxes, np.array(border, dtype=float)]),
+        box_rgb=np.concatenate([scene.box_rgb, np.array([scene.arena_rgb] * 4, dtype=np.uint8)]),
+        arena=None,
+    )
