@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property, lru_cache
 
 import cv2
@@ -97,11 +97,19 @@ class Scene:
                     f"Scene.{name} has shape {np.shape(getattr(self, name))}, expected {shape}"
                 )
 
+    def without_cylinders(self, drop: np.ndarray) -> Scene:
+        """This scene without the cylinders where the (K,) mask `drop` is True, sharing the
+        work done once per scene for its boxes."""
+        keep = ~np.asarray(drop, dtype=bool)
+        scene = replace(self, cylinders=self.cylinders[keep], cylinder_rgb=self.cylinder_rgb[keep])
+        scene.__dict__["_boxes"] = self._boxes
+        return scene
+
     @cached_property
-    def _geometry(self) -> _Geometry:
-        """What every camera needs of this scene, worked out once: one scene serves each robot
-        in a physics step."""
-        return _Geometry(self)
+    def _boxes(self) -> _Boxes:
+        """What every camera needs of the boxes and the border, worked out once per scene:
+        one scene serves every robot in a physics step."""
+        return _Boxes(self)
 
 
 def camera_pose(
@@ -152,15 +160,13 @@ def render(
     if noise_sigma > 0.0 and rng is None:
         raise ValueError("camera noise needs an rng (noise_sigma > 0 and rng is None)")
     view = _View(camera, x, y, theta)
-    geometry = scene._geometry
+    boxes = scene._boxes
     image = _floor_image(camera, scene.floor_rgb, scene.sky_rgb).copy()
-    seen = view.in_view(geometry.centres, geometry.radii)
-    m = len(scene.boxes)
-    raster = _Raster(view, geometry, seen[:m])
-    items = raster.items(geometry) + _cylinder_items(view, geometry, seen[m:])
+    raster = _Raster(view, boxes)
+    items = raster.items(boxes) + _cylinder_items(view, scene)
     raster.paint(image, -1)
     for item in _draw_order(items, view.origin[:2]):
-        item.paint(image, view, geometry)
+        item.paint(image, view, scene)
     if noise_sigma > 0.0 and rng is not None:
         image = _add_noise(image, _noise_bank(camera, noise_sigma), rng)
     return image
@@ -195,8 +201,8 @@ class _View:
         return np.asarray(((centres - self.position) @ normals).min(axis=1) >= -radii)
 
 
-class _Geometry:
-    """A scene's objects in the forms the renderer uses, worked out once per scene.
+class _Boxes:
+    """A scene's boxes and border in the forms the renderer uses, independent of the camera.
 
     Every face that could be drawn is in one table: each box's four sides and top, then the
     arena border's inner faces and tops.  A face is seen from the camera if it is in front of
@@ -204,21 +210,12 @@ class _Geometry:
     """
 
     def __init__(self, scene: Scene) -> None:
-        boxes, cylinders = scene.boxes, scene.cylinders
+        boxes = scene.boxes
         m = len(boxes)
         cx, cy, theta, half_x, half_y, height = boxes.T
-        self.centres = np.concatenate(
-            [
-                np.stack([cx, cy, height / 2.0], axis=1),
-                np.stack([cylinders[:, 0], cylinders[:, 1], cylinders[:, 3] / 2.0], axis=1),
-            ]
-        )
-        self.radii = np.concatenate(
-            [
-                np.hypot(np.hypot(half_x, half_y), height / 2.0),
-                np.hypot(cylinders[:, 2], cylinders[:, 3] / 2.0),
-            ]
-        )
+        self.centres = np.stack([cx, cy, height / 2.0], axis=1)
+        self.radii = np.hypot(np.hypot(half_x, half_y), height / 2.0)
+        """Bounding spheres, for culling."""
         c, s = np.cos(theta), np.sin(theta)
         local = _FOOTPRINT * np.stack([half_x, half_y], axis=1)[:, None]
         footprint = np.stack(
@@ -278,9 +275,6 @@ class _Geometry:
             _Footprint(tuple(map(tuple, f)), (x, y), 0.0)
             for f, x, y in zip(footprint.tolist(), cx.tolist(), cy.tolist(), strict=True)
         ]
-        self.cylinders = cylinders.tolist()
-        self.cylinders32 = cylinders.astype(np.float32)
-        self.cylinder_rgb32 = scene.cylinder_rgb.astype(np.float32)
 
 
 def _border(arena: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -403,11 +397,12 @@ class _Raster:
     staircase.
     """
 
-    def __init__(self, view: _View, geometry: _Geometry, seen: np.ndarray) -> None:
+    def __init__(self, view: _View, geometry: _Boxes) -> None:
         camera = view.camera
         width, height = camera.width, camera.height
         self.runs: dict[int, list[tuple[tuple[int, int, int], np.ndarray]]] = {}
         """Per owner (-1 for the border), its faces' staircases: (colour, vertices)."""
+        seen = view.in_view(geometry.centres, geometry.radii)
         facing = geometry.face_planes @ view.position > geometry.face_offsets
         facing &= np.concatenate((seen, [True]))[geometry.face_owner]
         chosen = np.flatnonzero(facing)
@@ -478,7 +473,7 @@ class _Raster:
             )
             self.runs.setdefault(owners[f], []).append((tuple(colours[f]), stairs))
 
-    def items(self, geometry: _Geometry) -> list[_Item]:
+    def items(self, geometry: _Boxes) -> list[_Item]:
         """The boxes with pixels to fill."""
         return [
             _Item(geometry.footprints[owner], runs=runs)
@@ -536,12 +531,17 @@ def _clip_near(polygon: list[list[float]]) -> list[list[float]]:
 
 
 # cylinders -------------------------------------------------------------------------------------
-def _cylinder_items(view: _View, geometry: _Geometry, seen: np.ndarray) -> list[_Item]:
+def _cylinder_items(view: _View, scene: Scene) -> list[_Item]:
     """The cylinders in view, except one whose footprint contains the camera (its own body)."""
+    cylinders = scene.cylinders
+    if len(cylinders) == 0:
+        return []
+    centres = cylinders[:, [0, 1, 3]] * (1.0, 1.0, 0.5)
+    seen = view.in_view(centres, np.hypot(cylinders[:, 2], centres[:, 2]))
     ox, oy, _ = view.origin
     items = []
     for i in np.flatnonzero(seen).tolist():
-        cx, cy, radius, height = geometry.cylinders[i]
+        cx, cy, radius, height = cylinders[i].tolist()
         if (ox - cx) ** 2 + (oy - cy) ** 2 > radius * radius:
             bbox = _cylinder_bbox(view, cx, cy, radius, height)
             if bbox is not None:
@@ -583,7 +583,7 @@ def _cylinder_bbox(
 
 
 def _draw_cylinder(
-    image: np.ndarray, view: _View, geometry: _Geometry, i: int, bbox: tuple[int, int, int, int]
+    image: np.ndarray, view: _View, scene: Scene, i: int, bbox: tuple[int, int, int, int]
 ) -> None:
     """Ray cast cylinder `i`, side and top disc, over the pixels of `bbox`, as the ray caster
     does, in float32, but in the robot's frame: there the pixel rays are fixed, so their
@@ -591,7 +591,7 @@ def _draw_cylinder(
     col0, row0, col1, row1 = bbox
     block = (slice(row0, row1 + 1), slice(col0, col1 + 1))
     forward, left, up, inv_a, inv_up = (a[block] for a in _robot_rays(view.camera))
-    cx, cy, radius, height = geometry.cylinders[i]
+    cx, cy, radius, height = scene.cylinders[i].tolist()
     c, s = math.cos(view.theta), math.sin(view.theta)
     ox, oy, oz = view.origin
     # The camera relative to the cylinder's axis, in the robot frame (forward, left).
@@ -613,7 +613,8 @@ def _draw_cylinder(
     shade = _side_shade((qf + t * forward) / radius, (ql + t * left) / radius, _LAMP[:2])
     if on_top is not None:
         shade[on_top] = 1.0
-    colour = np.rint(geometry.cylinder_rgb32[i] * shade[hit][:, None]).astype(np.uint8)
+    rgb = scene.cylinder_rgb[i].astype(np.float32)
+    colour = np.rint(rgb * shade[hit][:, None]).astype(np.uint8)
     image[block][hit] = colour
 
 
@@ -678,11 +679,11 @@ class _Item:
     cylinder: tuple[int, tuple[int, int, int, int]] | None = None
     """A cylinder's index and the pixel box (col0, row0, col1, row1) to ray cast it over."""
 
-    def paint(self, image: np.ndarray, view: _View, geometry: _Geometry) -> None:
+    def paint(self, image: np.ndarray, view: _View, scene: Scene) -> None:
         for rgb, stairs in self.runs:
             cv2.fillConvexPoly(image, stairs, rgb)
         if self.cylinder is not None:
-            _draw_cylinder(image, view, geometry, *self.cylinder)
+            _draw_cylinder(image, view, scene, *self.cylinder)
 
 
 def _draw_order(items: list[_Item], camera_xy: tuple[float, float]) -> list[_Item]:
