@@ -27,7 +27,7 @@ from world.model import (
     hue_rgb,
     robot_hue,
 )
-from world.physics import WALL_RADIUS, Arena
+from world.physics import Arena
 from world.scenario import free_pose
 
 DT = 0.01
@@ -180,44 +180,59 @@ class Simulation:
         return self.record(robot_id).controller.compass(self.arena.robot_pose(robot_id).theta)
 
     def scene(self, exclude: int | None = None) -> camera.Scene:
-        """What cameras see: cubes, walls (border and inner) and every other robot body."""
-        s = self.scenario
-        size, wh = s.cube_size, s.wall_height
-        boxes = [(p.x, p.y, p.theta, size / 2, size / 2, size) for p in self.arena.cube_poses()]
-        rgb = [CUBE_RGB] * len(boxes)
-        t = WALL_RADIUS
-        border = [
-            (s.width / 2, -t / 2, 0.0, s.width / 2 + t, t / 2, wh),
-            (s.width / 2, s.height + t / 2, 0.0, s.width / 2 + t, t / 2, wh),
-            (-t / 2, s.height / 2, 0.0, t / 2, s.height / 2 + t, wh),
-            (s.width + t / 2, s.height / 2, 0.0, t / 2, s.height / 2 + t, wh),
-        ]
-        inner = [
-            (
-                (w.x1 + w.x2) / 2,
-                (w.y1 + w.y2) / 2,
-                math.atan2(w.y2 - w.y1, w.x2 - w.x1),
-                math.hypot(w.x2 - w.x1, w.y2 - w.y1) / 2 + w.thickness / 2,
-                w.thickness / 2,
-                wh,
-            )
-            for w in s.walls
-        ]
-        boxes += border + inner
-        rgb += [WALL_RGB] * (len(border) + len(inner))
-        cyl, cyl_rgb = [], []
-        for rid, rec in self.robots.items():
-            if rid == exclude:
-                continue
-            p = self.arena.robot_pose(rid)
-            cyl.append((p.x, p.y, self.model.radius_m, 0.08))
-            cyl_rgb.append(hue_rgb(rec.hue) if rec.status == ALIVE else hue_rgb(rec.hue, 0.2, 0.4))
-        return camera.Scene(
-            np.array(boxes, float).reshape(-1, 6),
-            np.array(rgb, np.uint8).reshape(-1, 3),
-            np.array(cyl, float).reshape(-1, 4),
-            np.array(cyl_rgb, np.uint8).reshape(-1, 3),
+        """What cameras see: cubes, inner walls, the arena border and every other robot body.
+
+        Built once per physics step, when first asked for, and kept until something it shows
+        changes: the time, the scenario (`reset_cubes` replaces it), the cube bodies (admin
+        operations add and remove them), the robots and their status.  `exclude` masks one
+        robot's body out of the kept scene.
+        """
+        key = (
+            self.t,
+            self.scenario,
+            tuple(self.arena.cubes),
+            tuple((rid, rec.status, self.arena.robots[rid]) for rid, rec in self.robots.items()),
         )
+        cached = self.__dict__.get("_scene_cache")
+        if cached is None or cached[0] != key:
+            s = self.scenario
+            size, wh = s.cube_size, s.wall_height
+            boxes = [(p.x, p.y, p.theta, size / 2, size / 2, size) for p in self.arena.cube_poses()]
+            boxes += [
+                (
+                    (w.x1 + w.x2) / 2,
+                    (w.y1 + w.y2) / 2,
+                    math.atan2(w.y2 - w.y1, w.x2 - w.x1),
+                    math.hypot(w.x2 - w.x1, w.y2 - w.y1) / 2 + w.thickness / 2,
+                    w.thickness / 2,
+                    wh,
+                )
+                for w in s.walls
+            ]
+            rgb = [CUBE_RGB] * len(self.arena.cubes) + [WALL_RGB] * len(s.walls)
+            cyl, cyl_rgb = [], []
+            for rid, rec in self.robots.items():
+                p = self.arena.robot_pose(rid)
+                cyl.append((p.x, p.y, self.model.radius_m, 0.08))
+                cyl_rgb.append(
+                    hue_rgb(rec.hue) if rec.status == ALIVE else hue_rgb(rec.hue, 0.2, 0.4)
+                )
+            arrays = (
+                np.array(boxes, float).reshape(-1, 6),
+                np.array(rgb, np.uint8).reshape(-1, 3),
+                np.array(cyl, float).reshape(-1, 4),
+                np.array(cyl_rgb, np.uint8).reshape(-1, 3),
+                np.array(list(self.robots), int),
+            )
+            for a in arrays:
+                a.setflags(write=False)
+            full = camera.Scene(*arrays[:4], arena=(s.width, s.height, wh))
+            cached = (key, full, arrays[4])
+            self._scene_cache = cached
+        _, full, ids = cached
+        if exclude is None or exclude not in self.robots:
+            return full
+        return full.without_cylinders(ids == exclude)
 
     # observers -----------------------------------------------------------------------------
     def cluster_stats(self) -> ClusterStats:
