@@ -60,8 +60,19 @@ corner indices: corners 0..3 go counter-clockwise round the footprint on the flo
 above them."""
 _FOOTPRINT = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
 """Footprint corners 0..3 in units of a box's half sizes."""
-_PRISM_EDGES = np.array(
-    [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 7], [7, 4], [0, 4], [1, 5], [2, 6], [3, 7]]
+_PRISM_EDGES = (
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 0),
+    (4, 5),
+    (5, 6),
+    (6, 7),
+    (7, 4),
+    (0, 4),
+    (1, 5),
+    (2, 6),
+    (3, 7),
 )
 """The 12 edges of a box whose corners are numbered as for `_BOX_FACES`."""
 
@@ -187,6 +198,11 @@ class _View:
         self.axes = np.array([[s, -c, 0.0], [-st * c, -st * s, -ct], [ct * c, ct * s, -st]])
         self.lamp = (c * _LAMP[0] - s * _LAMP[1], s * _LAMP[0] + c * _LAMP[1])
         self.position = np.array(self.origin)
+        # Inward normals of the view pyramid's sides, turned from the robot frame to the world.
+        self.frustum = (
+            np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ _frustum_normals(camera).T
+        )
+        """(3, 4): a point p is in view if (p - camera) @ frustum >= 0 in every column."""
 
     def to_camera(self, points: np.ndarray) -> np.ndarray:
         """(..., 3) world points as (..., 3) camera coordinates (right, down, depth)."""
@@ -195,10 +211,33 @@ class _View:
     def in_view(self, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
         """Mask of the bounding spheres that reach into the view pyramid: conservative, it never
         drops a visible object."""
-        forward, left, up = _frustum_normals(self.camera).T
+        return np.asarray(((centres - self.position) @ self.frustum).min(axis=1) >= -radii)
+
+    def in_wedge(
+        self, a: tuple[float, float], b: tuple[float, float]
+    ) -> tuple[float, float] | None:
+        """The part [s0, s1] of the floor segment a + s (b - a), 0 <= s <= 1, that lies in the
+        horizontal wedge holding the view pyramid, or None if none does."""
+        ox, oy, _ = self.origin
         c, s = math.cos(self.theta), math.sin(self.theta)
-        normals = np.array([c * forward - s * left, s * forward + c * left, up])
-        return np.asarray(((centres - self.position) @ normals).min(axis=1) >= -radii)
+        slope = _wedge_slope(self.camera)
+        if math.isinf(slope):
+            return 0.0, 1.0
+        low, high = 0.0, 1.0
+        ends = []
+        for x, y in (a, b):
+            forward, left = (x - ox) * c + (y - oy) * s, (y - oy) * c - (x - ox) * s
+            ends.append((left - slope * forward, -left - slope * forward))
+        # Inside where both left - slope * forward and -left - slope * forward are <= 0.
+        for side in (0, 1):
+            at_a, at_b = ends[0][side], ends[1][side]
+            if at_a > 0.0 and at_b > 0.0:
+                return None
+            if at_a > 0.0:
+                low = max(low, at_a / (at_a - at_b))
+            elif at_b > 0.0:
+                high = min(high, at_a / (at_a - at_b))
+        return (low, high) if low < high else None
 
 
 class _Boxes:
@@ -252,6 +291,9 @@ class _Boxes:
         top = [np.tile([False] * 4 + [True], m)]
         rgb = [np.repeat(scene.box_rgb.astype(np.float64), 5, axis=0)]
         owner = [np.repeat(np.arange(m), 5)]
+        self.arena = scene.arena
+        self.border = 5 * m
+        """Index of the border's first face in the table."""
         if scene.arena is not None:
             b_corners, b_planes, b_offsets = _border(scene.arena)
             corners.append(b_corners)
@@ -277,28 +319,56 @@ class _Boxes:
         ]
 
 
+def _border_walls(arena: tuple[float, float, float]) -> list[tuple[tuple[float, float], ...]]:
+    """The border walls' inner faces on the floor, each only as long as the arena's side (so
+    neighbours do not overlap at the corners): its two ends, ordered so that the face is
+    counter-clockwise round its normal, and that normal, facing into the arena."""
+    w, h, _ = arena
+    return [
+        ((w, 0.0), (0.0, 0.0), (0.0, 1.0)),
+        ((0.0, h), (w, h), (0.0, -1.0)),
+        ((0.0, 0.0), (0.0, h), (1.0, 0.0)),
+        ((w, h), (w, 0.0), (-1.0, 0.0)),
+    ]
+
+
 def _border(arena: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The border walls' inner faces (each only as long as the arena's side, so neighbours do
-    not overlap at the corners), then their tops: (8, 4, 3) world corners counter-clockwise
-    round the normal facing the arena or up, (8, 3) those normals, (8,) plane offsets."""
+    """The border walls' inner faces, then their tops: (8, 4, 3) world corners
+    counter-clockwise round the normal facing the arena or up, (8, 3) those normals, (8,) their
+    planes' offsets."""
     w, h, wall = arena
     t = WALL_RADIUS
-    inner = [
-        ((w, 0.0), (0.0, 0.0), (0.0, 1.0), 0.0),
-        ((0.0, h), (w, h), (0.0, -1.0), -h),
-        ((0.0, 0.0), (0.0, h), (1.0, 0.0), 0.0),
-        ((w, h), (w, 0.0), (-1.0, 0.0), -w),
-    ]
+    inner = _border_walls(arena)
     tops = [(-t, -t, w + t, 0.0), (-t, h, w + t, h + t), (-t, 0.0, 0.0, h), (w, 0.0, w + t, h)]
-    corners = [
-        [[x0, y0, 0.0], [x1, y1, 0.0], [x1, y1, wall], [x0, y0, wall]]
-        for (x0, y0), (x1, y1), _, _ in inner
-    ] + [
+    corners = [_wall_quad(a, b, wall) for a, b, _ in inner] + [
         [[xa, ya, wall], [xb, ya, wall], [xb, yb, wall], [xa, yb, wall]] for xa, ya, xb, yb in tops
     ]
-    planes = [[nx, ny, 0.0] for _, _, (nx, ny), _ in inner] + [[0.0, 0.0, 1.0]] * 4
-    offsets = [offset for _, _, _, offset in inner] + [wall] * 4
+    planes = [[nx, ny, 0.0] for _, _, (nx, ny) in inner] + [[0.0, 0.0, 1.0]] * 4
+    offsets = [nx * x + ny * y for (x, y), _, (nx, ny) in inner] + [wall] * 4
     return np.array(corners), np.array(planes), np.array(offsets)
+
+
+def _border_in_view(view: _View, arena: tuple[float, float, float]) -> dict[int, list[list[float]]]:
+    """The border walls' inner faces cut down to the part in the view's horizontal wedge, by
+    wall (as numbered by `_border_walls`); walls out of view are left out.  Cut so, they are
+    in front of the camera unless it is within a few centimetres of them, and need no
+    clipping to the near plane."""
+    out = {}
+    for k, ((x0, y0), (x1, y1), _) in enumerate(_border_walls(arena)):
+        part = view.in_wedge((x0, y0), (x1, y1))
+        if part is not None:
+            a, b = part
+            out[k] = _wall_quad(
+                (x0 + a * (x1 - x0), y0 + a * (y1 - y0)),
+                (x0 + b * (x1 - x0), y0 + b * (y1 - y0)),
+                arena[2],
+            )
+    return out
+
+
+def _wall_quad(a: tuple[float, float], b: tuple[float, float], height: float) -> list[list[float]]:
+    """Corners of the vertical face from a to b on the floor, `height` high."""
+    return [[a[0], a[1], 0.0], [b[0], b[1], 0.0], [b[0], b[1], height], [a[0], a[1], height]]
 
 
 @lru_cache(maxsize=16)
@@ -365,6 +435,20 @@ def _frustum_normals(camera: CameraModel) -> np.ndarray:
     return normals
 
 
+@lru_cache(maxsize=16)
+def _wedge_slope(camera: CameraModel) -> float:
+    """tan of the largest horizontal angle between the robot's heading and a pixel ray, a
+    little widened: |left| <= slope * forward holds everywhere in the view pyramid.  The image
+    corners lean out farthest; inf if a corner ray does not point forward."""
+    half_w, half_h = camera.width / 2.0, camera.height / 2.0
+    forward, left, _ = _camera_frame_rays(
+        camera, np.array([half_w, half_w]), np.array([-half_h, half_h])
+    )
+    if forward.min() <= 0.0:
+        return math.inf
+    return math.tan(math.atan(float((np.abs(left) / forward).max())) + math.radians(1.0))
+
+
 def _side_shade(nx: np.ndarray, ny: np.ndarray, lamp: tuple[float, float]) -> np.ndarray:
     """Lambert-like brightness in [_AMBIENT, 1) of a vertical face with unit normal (nx, ny).
 
@@ -402,9 +486,16 @@ class _Raster:
         width, height = camera.width, camera.height
         self.runs: dict[int, list[tuple[tuple[int, int, int], np.ndarray]]] = {}
         """Per owner (-1 for the border), its faces' staircases: (colour, vertices)."""
+        self.rows: dict[int, tuple[int, int]] = {}
+        """Per owner, the first and last image row it covers."""
         seen = view.in_view(geometry.centres, geometry.radii)
         facing = geometry.face_planes @ view.position > geometry.face_offsets
         facing &= np.concatenate((seen, [True]))[geometry.face_owner]
+        walls = {}
+        if geometry.arena is not None:
+            walls = _border_in_view(view, geometry.arena)
+            for k in range(4):
+                facing[geometry.border + k] &= k in walls
         chosen = np.flatnonzero(facing)
         if len(chosen) == 0:
             return
@@ -414,7 +505,12 @@ class _Raster:
             geometry.face_top[chosen], 1.0, _side_shade(normals[:, 0], normals[:, 1], view.lamp)
         )
         colours = np.rint(geometry.face_rgb[chosen] * shade[:, None]).astype(np.int64).tolist()
-        x, y = _image_polygons(view, view.to_camera(geometry.face_corners[chosen]))
+        corners = geometry.face_corners[chosen]
+        if walls:
+            where = {f: i for i, f in enumerate(chosen.tolist()) if f >= geometry.border}
+            for k, quad in walls.items():
+                corners[where[geometry.border + k]] = quad
+        x, y = _image_polygons(view, view.to_camera(corners))
         k, n = x.shape
         nxt = _NEXT[k]
         ex, ey = x[nxt] - x, y[nxt] - y
@@ -423,13 +519,13 @@ class _Raster:
         # each edge.  A row's run is bounded on the left by the edges going down (ey > 0), on
         # the right by those going up, where the edge's line crosses the row; level edges
         # bound only the rows, which are already those the face spans.  Per face and edge:
-        # the line's column at row 0, its columns per row, for the left and the right bound
-        # (-inf and inf for edges that are not one).
+        # the line's columns per row, and its column at row 0 as a left bound and, negated, as
+        # a right bound (-inf for edges that are not that bound).
         edges = np.empty((3, k, n))
         np.divide(ex, ey + (ey == 0.0), out=edges[0])
         crossing = x - edges[0] * y
         edges[1] = np.where(ey > 0.0, crossing, -np.inf)
-        edges[2] = np.where(ey < 0.0, crossing, np.inf)
+        edges[2] = np.where(ey < 0.0, -crossing, -np.inf)
         top, bottom = np.ceil(y.min(axis=0)), np.floor(y.max(axis=0))
         first = np.maximum(top, 0.0).astype(np.int64)
         counts = np.maximum(np.minimum(bottom, height - 1.0).astype(np.int64) - first + 1, 0)
@@ -439,12 +535,14 @@ class _Raster:
             return
         start = np.cumsum(counts) - counts
         row = np.arange(len(face)) + np.repeat(first - start, counts)
+        # The left bound is the largest left crossing, the right one the smallest right
+        # crossing, taken as minus the largest of the negated ones.
         per_row = edges[:, :, face]
-        col = per_row[0] * row
-        lo = np.minimum(np.ceil((col + per_row[1]).max(axis=0)), width).astype(np.int32)
-        hi = np.maximum(np.floor((col + per_row[2]).min(axis=0)), -1.0).astype(np.int32)
-        np.maximum(lo, 0, out=lo)
-        np.minimum(hi, width - 1, out=hi)
+        bounds = (per_row[0] * row) * _SIGNS + per_row[1:]
+        columns = np.ceil(bounds.max(axis=1))
+        low, high = _end_limits(width)
+        np.minimum(np.maximum(columns, low), high, out=columns)
+        lo, hi = columns.astype(np.int32) * _INT_SIGNS
         # Staircase corners: each row's end, then the corner stepping to the next row's end
         # along the inside of both rows; left ends top down, right ends likewise.
         row = row.astype(np.int32)
@@ -465,18 +563,21 @@ class _Raster:
         joined[-1] = False
         ends = np.flatnonzero(filled & ~joined).tolist()
         starts = np.flatnonzero(filled & ~np.concatenate(([False], joined[:-1]))).tolist()
-        face_list = face.tolist()
+        face_list, row_list = face.tolist(), row.tolist()
         for a, b in zip(starts, ends, strict=True):
             f = face_list[a]
+            owner = owners[f]
             stairs = np.concatenate(
                 (left_ends[2 * a : 2 * b + 1], right_ends[2 * a : 2 * b + 1][::-1])
             )
-            self.runs.setdefault(owners[f], []).append((tuple(colours[f]), stairs))
+            self.runs.setdefault(owner, []).append((tuple(colours[f]), stairs))
+            first_row, last_row = self.rows.get(owner, (row_list[a], row_list[b]))
+            self.rows[owner] = (min(first_row, row_list[a]), max(last_row, row_list[b]))
 
     def items(self, geometry: _Boxes) -> list[_Item]:
         """The boxes with pixels to fill."""
         return [
-            _Item(geometry.footprints[owner], runs=runs)
+            _Item(geometry.footprints[owner], self.rows[owner], runs=runs)
             for owner, runs in self.runs.items()
             if owner >= 0
         ]
@@ -487,6 +588,15 @@ class _Raster:
 
 
 _NEXT = {4: np.array([1, 2, 3, 0]), 5: np.array([1, 2, 3, 4, 0])}
+_SIGNS = np.array([1.0, -1.0])[:, None, None]
+_INT_SIGNS = np.array([[1], [-1]], dtype=np.int32)
+
+
+@lru_cache(maxsize=16)
+def _end_limits(width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Clamps of a row's (first column, -last column): the first in 0..width, the last in
+    -1..width - 1, so that first > last still marks a row without pixels."""
+    return np.array([[0.0], [1.0 - width]]), np.array([[float(width)], [1.0]])
 
 
 def _image_polygons(view: _View, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -533,19 +643,19 @@ def _clip_near(polygon: list[list[float]]) -> list[list[float]]:
 # cylinders -------------------------------------------------------------------------------------
 def _cylinder_items(view: _View, scene: Scene) -> list[_Item]:
     """The cylinders in view, except one whose footprint contains the camera (its own body)."""
-    cylinders = scene.cylinders
-    if len(cylinders) == 0:
-        return []
-    centres = cylinders[:, [0, 1, 3]] * (1.0, 1.0, 0.5)
-    seen = view.in_view(centres, np.hypot(cylinders[:, 2], centres[:, 2]))
-    ox, oy, _ = view.origin
+    ox, oy, oz = view.origin
+    frustum = view.frustum.T.tolist()
     items = []
-    for i in np.flatnonzero(seen).tolist():
-        cx, cy, radius, height = cylinders[i].tolist()
-        if (ox - cx) ** 2 + (oy - cy) ** 2 > radius * radius:
+    for i, (cx, cy, radius, height) in enumerate(scene.cylinders.tolist()):
+        if (ox - cx) ** 2 + (oy - cy) ** 2 <= radius * radius:
+            continue
+        reach = -math.hypot(radius, height / 2.0)
+        dx, dy, dz = cx - ox, cy - oy, height / 2.0 - oz
+        if all(nx * dx + ny * dy + nz * dz >= reach for nx, ny, nz in frustum):
             bbox = _cylinder_bbox(view, cx, cy, radius, height)
             if bbox is not None:
-                items.append(_Item(_Footprint((), (cx, cy), radius), cylinder=(i, bbox)))
+                footprint = _Footprint((), (cx, cy), radius)
+                items.append(_Item(footprint, (bbox[1], bbox[3]), cylinder=(i, bbox)))
     return items
 
 
@@ -555,28 +665,36 @@ def _cylinder_bbox(
     """Pixel box (col0, row0, col1, row1) holding the image of a square prism round the
     cylinder, clipped to the near plane and to the image; None if it misses the image."""
     camera = view.camera
+    ox, oy, oz = view.origin
+    (ax, ay, az), (bx, by, bz), (dx, dy, dz) = view.axes.tolist()
     r = radius * 1.001
-    corners = [
-        [cx + dx, cy + dy, z]
-        for z in (0.0, height)
-        for dx, dy in ((r, r), (-r, r), (-r, -r), (r, -r))
-    ]
-    cam = view.to_camera(np.array(corners)).tolist()
+    cam = []
+    for z in (0.0, height):
+        for px, py in ((r, r), (-r, r), (-r, -r), (r, -r)):
+            wx, wy, wz = cx + px - ox, cy + py - oy, z - oz
+            cam.append(
+                (
+                    ax * wx + ay * wy + az * wz,
+                    bx * wx + by * wy + bz * wz,
+                    dx * wx + dy * wy + dz * wz,
+                )
+            )
     points = [p for p in cam if p[2] >= _NEAR_M]
     if len(points) < 8:
-        for i, j in _PRISM_EDGES.tolist():
+        for i, j in _PRISM_EDGES:
             p, q = cam[i], cam[j]
             if (p[2] >= _NEAR_M) != (q[2] >= _NEAR_M):
                 t = (p[2] - _NEAR_M) / (p[2] - q[2])
-                points.append([p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1]), _NEAR_M])
+                points.append((p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1]), _NEAR_M))
     if not points:
         return None
     f = camera.focal_px
-    cols = [f * p[0] / p[2] + camera.width / 2.0 - 0.5 for p in points]
-    rows = [f * p[1] / p[2] + camera.height / 2.0 - 0.5 for p in points]
-    col0, row0 = max(math.floor(min(cols)), 0), max(math.floor(min(rows)), 0)
-    col1 = min(math.ceil(max(cols)), camera.width - 1)
-    row1 = min(math.ceil(max(rows)), camera.height - 1)
+    cols = [f * p[0] / p[2] for p in points]
+    rows = [f * p[1] / p[2] for p in points]
+    col0 = max(math.floor(min(cols) + camera.width / 2.0 - 0.5), 0)
+    row0 = max(math.floor(min(rows) + camera.height / 2.0 - 0.5), 0)
+    col1 = min(math.ceil(max(cols) + camera.width / 2.0 - 0.5), camera.width - 1)
+    row1 = min(math.ceil(max(rows) + camera.height / 2.0 - 0.5), camera.height - 1)
     if col1 < col0 or row1 < row0:
         return None
     return col0, row0, col1, row1
@@ -586,49 +704,53 @@ def _draw_cylinder(
     image: np.ndarray, view: _View, scene: Scene, i: int, bbox: tuple[int, int, int, int]
 ) -> None:
     """Ray cast cylinder `i`, side and top disc, over the pixels of `bbox`, as the ray caster
-    does, in float32, but in the robot's frame: there the pixel rays are fixed, so their
-    horizontal lengths and the like are worked out once per camera."""
+    does (side entry at the smaller root, inside the height; top disc from above; per-pixel
+    side shade), in float32 but in the robot's frame, where the pixel rays are fixed and all
+    that depends on them alone is worked out once per camera."""
     col0, row0, col1, row1 = bbox
     block = (slice(row0, row1 + 1), slice(col0, col1 + 1))
-    forward, left, up, inv_a, inv_up = (a[block] for a in _robot_rays(view.camera))
+    forward, left, up, flat, lit, below, inv_up = (a[block] for a in _robot_rays(view.camera))
     cx, cy, radius, height = scene.cylinders[i].tolist()
     c, s = math.cos(view.theta), math.sin(view.theta)
     ox, oy, oz = view.origin
     # The camera relative to the cylinder's axis, in the robot frame (forward, left).
     qf, ql = (ox - cx) * c + (oy - cy) * s, (oy - cy) * c - (ox - cx) * s
     half_b = qf * forward + ql * left
-    disc = half_b * half_b - np.float32(qf * qf + ql * ql - radius * radius) / inv_a
-    t = (np.sqrt(np.maximum(disc, 0.0)) + half_b) * -inv_a
+    disc = half_b * half_b - np.float32(qf * qf + ql * ql - radius * radius) * flat
+    t = (np.sqrt(np.maximum(disc, 0.0)) + half_b) / -flat
     z = t * up + np.float32(oz)
-    t[(disc < 0.0) | (z < 0.0) | (z > height) | (t <= _EPS_T)] = np.inf
-    on_top = None
+    t = np.where((disc >= 0.0) & (z >= 0.0) & (z <= height) & (t > _EPS_T), t, np.inf)
     if oz > height:
         t_top = np.float32(height - oz) * inv_up
         hx, hy = t_top * forward + qf, t_top * left + ql
-        on_top = (hx * hx + hy * hy <= np.float32(radius * radius)) & (t_top > _EPS_T)
-        on_top &= t_top <= t
-        t[on_top] = t_top[on_top]
+        on_top = (hx * hx + hy * hy <= np.float32(radius * radius)) & below & (t_top <= t)
+        t = np.where(on_top, t_top, t)
     hit = np.isfinite(t)
-    t[~hit] = 0.0
-    shade = _side_shade((qf + t * forward) / radius, (ql + t * left) / radius, _LAMP[:2])
-    if on_top is not None:
-        shade[on_top] = 1.0
-    rgb = scene.cylinder_rgb[i].astype(np.float32)
-    colour = np.rint(rgb * shade[hit][:, None]).astype(np.uint8)
-    image[block][hit] = colour
+    # Shade of the side where the ray meets it: lamp . normal, the normal being the hit point
+    # less the axis over the radius, with lamp . ray (`lit`) fixed per pixel.
+    dot = (t[hit] * lit[hit] + np.float32(qf * _LAMP[0] + ql * _LAMP[1])) / np.float32(
+        radius * _LAMP[2]
+    )
+    shade = _AMBIENT + (1.0 - _AMBIENT) * np.minimum(np.maximum(dot, 0.0), 1.0)
+    if oz > height:
+        shade[on_top[hit]] = 1.0
+    image[block][hit] = np.rint(scene.cylinder_rgb[i] * shade[:, None]).astype(np.uint8)
 
 
 @lru_cache(maxsize=16)
 def _robot_rays(camera: CameraModel) -> tuple[np.ndarray, ...]:
-    """(height, width) float32 per pixel: the unit ray's forward, left and up components in the
-    robot frame, 1 / its squared horizontal length, and 1 / up (finite where up is 0); cached
-    per camera and read-only."""
+    """(height, width) float32 per pixel, for the unit ray in the robot frame: its forward,
+    left and up components, its squared horizontal length, lamp . ray over the horizontal
+    plane, whether it points down, and 1 / up (finite where up is 0); cached per camera and
+    read-only."""
     forward, left, up = _camera_rays(camera).reshape(3, camera.height, camera.width)
     arrays = (
         forward,
         left,
         up,
-        (1.0 / np.maximum(forward * forward + left * left, _TINY)).astype(np.float32),
+        np.maximum(forward * forward + left * left, np.float32(_TINY)),
+        forward * np.float32(_LAMP[0]) + left * np.float32(_LAMP[1]),
+        up < 0.0,
         _invert(up.copy()),
     )
     for a in arrays:
@@ -674,6 +796,8 @@ class _Item:
     """An object in view: box faces to fill, or a cylinder to ray cast."""
 
     footprint: _Footprint
+    rows: tuple[int, int]
+    """First and last image row it may cover."""
     runs: list[tuple[tuple[int, int, int], np.ndarray]] = field(default_factory=list)
     """Staircase polygons of `_Raster` to fill, with their colours."""
     cylinder: tuple[int, tuple[int, int, int, int]] | None = None
@@ -693,8 +817,9 @@ def _draw_order(items: list[_Item], camera_xy: tuple[float, float]) -> list[_Ite
     from above, a ray from the camera meets its footprint first.  Of two disjoint convex
     footprints, the one on the camera's side of a line separating them is in front.  (Ordering
     by distance alone gets long walls wrong: a cube near a wall's far end is nearer the wall's
-    centre than the camera is.)  Only pairs whose bearings from the camera overlap need
-    telling apart; the rest, and footprints pressed into one another, are drawn far to near.
+    centre than the camera is.)  Only pairs that share image rows and bearings from the
+    camera need telling apart; the rest, and footprints pressed into one another, are drawn
+    far to near.
     """
     sights = [_sight(item.footprint, camera_xy) for item in items]
     by_distance = sorted(range(len(items)), key=lambda i: -sights[i][0])
@@ -704,7 +829,11 @@ def _draw_order(items: list[_Item], camera_xy: tuple[float, float]) -> list[_Ite
     waiting = [0] * len(items)
     for n, i in enumerate(by_distance):
         _, bearing, low, high = sights[i]
+        top, bottom = items[i].rows
         for j in by_distance[n + 1 :]:
+            other_top, other_bottom = items[j].rows
+            if other_top > bottom or top > other_bottom:
+                continue
             _, other, other_low, other_high = sights[j]
             turn = (other - bearing + math.pi) % (2.0 * math.pi) - math.pi
             if turn + other_low > high or low > turn + other_high:
