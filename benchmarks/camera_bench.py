@@ -6,10 +6,12 @@
 Both render the same seeded poses of one 2x2 m arena (30 cubes from `world.scenario.generate`,
 6 robots spawned by `Simulation.spawn`), noise off: the rasterizer from `Simulation.scene()`,
 the reference from that scene with the border as four boxes
-(`tests/world/camera_reference.with_border_boxes`).  Each pose is rendered by both in turn,
-after one warm-up frame each, and the wall time of every frame is summed per renderer; the
-ratio of the two sums is the headline.  Only meaningful on an otherwise idle machine (the
-load average is printed).
+(`tests/world/camera_reference.with_border_boxes`).  Each renderer draws all the poses in a
+block, the two alternating for three blocks each after a warm-up frame; a figure is the median
+block's wall time per frame, and the ratio of the two medians is the headline.  (Interleaving
+the two frame by frame would charge the rasterizer for the caches the ray caster's large
+temporaries evict.)  Only meaningful on an otherwise idle machine (the load average is
+printed).
 """
 
 from __future__ import annotations
@@ -17,8 +19,10 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -28,8 +32,24 @@ sys.path.insert(0, str(REPO))
 
 from tests.world import camera_reference  # noqa: E402
 from world import camera  # noqa: E402
+from world.model import CameraModel  # noqa: E402
 from world.scenario import generate  # noqa: E402
 from world.sim import Simulation  # noqa: E402
+
+BLOCKS = 3
+
+
+def block(
+    render: Callable[..., np.ndarray],
+    cam: CameraModel,
+    poses: list[tuple[float, float, float]],
+    scene: camera.Scene,
+) -> float:
+    """Seconds per frame to render all `poses`."""
+    start = time.perf_counter()
+    for pose in poses:
+        render(cam, *pose, scene)
+    return (time.perf_counter() - start) / len(poses)
 
 
 def main() -> None:
@@ -50,18 +70,15 @@ def main() -> None:
     ]
     camera.render(cam, *poses[0], scene)
     camera_reference.render(cam, *poses[0], boxed)
-    new = ref = 0.0
-    for pose in poses:
-        start = time.perf_counter()
-        camera.render(cam, *pose, scene)
-        middle = time.perf_counter()
-        camera_reference.render(cam, *pose, boxed)
-        ref += time.perf_counter() - middle
-        new += middle - start
+    new, ref = [], []
+    for _ in range(BLOCKS):
+        new.append(block(camera.render, cam, poses, scene))
+        ref.append(block(camera_reference.render, cam, poses, boxed))
+    new_ms, ref_ms = 1e3 * statistics.median(new), 1e3 * statistics.median(ref)
     print(f"load average {os.getloadavg()[0]:.2f}, {args.poses} poses, arena seed {args.seed}")
-    print(f"reference ray caster  {1e3 * ref / args.poses:7.3f} ms/frame")
-    print(f"rasterizer            {1e3 * new / args.poses:7.3f} ms/frame")
-    print(f"ratio                 {ref / new:7.1f}x")
+    print(f"reference ray caster  {ref_ms:7.3f} ms/frame")
+    print(f"rasterizer            {new_ms:7.3f} ms/frame")
+    print(f"ratio                 {ref_ms / new_ms:7.1f}x")
 
 
 if __name__ == "__main__":

@@ -190,19 +190,36 @@ class _View:
         self.camera = camera
         self.origin = camera_pose(camera, x, y, theta)
         self.theta = theta
+        self.position = np.array(self.origin)
         c, s = math.cos(theta), math.sin(theta)
         tilt = math.radians(camera.tilt_down_deg)
         ct, st = math.cos(tilt), math.sin(tilt)
         # Camera axes in world coordinates, as in `_camera_frame_rays`: right is -left, depth
         # (the optical axis) is forward*cos(tilt) - up*sin(tilt), down completes them.
-        self.axes = np.array([[s, -c, 0.0], [-st * c, -st * s, -ct], [ct * c, ct * s, -st]])
-        self.lamp = (c * _LAMP[0] - s * _LAMP[1], s * _LAMP[0] + c * _LAMP[1])
-        self.position = np.array(self.origin)
-        # Inward normals of the view pyramid's sides, turned from the robot frame to the world.
-        self.frustum = (
-            np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ _frustum_normals(camera).T
+        right, down, depth = (s, -c, 0.0), (-st * c, -st * s, -ct), (ct * c, ct * s, -st)
+        self.axes = np.array([right, down, depth])
+        f, u0, v0 = camera.focal_px, camera.width / 2.0 - 0.5, camera.height / 2.0 - 0.5
+        self.principal = np.array([[f, 0.0, u0], [0.0, f, v0], [0.0, 0.0, 1.0]])
+        """Camera coordinates to homogeneous image coordinates, pixel centres on whole numbers
+        (cv2's convention)."""
+        self.projection = np.array(
+            [
+                [f * r + u0 * d, f * w + v0 * d, d]
+                for r, w, d in zip(right, down, depth, strict=True)
+            ]
         )
-        """(3, 4): a point p is in view if (p - camera) @ frustum >= 0 in every column."""
+        """(world point - camera) @ projection: homogeneous image coordinates."""
+        self.lamp = (c * _LAMP[0] - s * _LAMP[1], s * _LAMP[0] + c * _LAMP[1])
+        forward, left, up = _frustum_normals_list(camera)
+        self.frustum = np.array(
+            [
+                [c * a - s * b for a, b in zip(forward, left, strict=True)],
+                [s * a + c * b for a, b in zip(forward, left, strict=True)],
+                up,
+            ]
+        )
+        """(3, 4) inward normals of the view pyramid's sides in the world: a point p is in view
+        if (p - camera) @ frustum >= 0 in every column."""
 
     def to_camera(self, points: np.ndarray) -> np.ndarray:
         """(..., 3) world points as (..., 3) camera coordinates (right, down, depth)."""
@@ -319,6 +336,7 @@ class _Boxes:
         ]
 
 
+@lru_cache(maxsize=16)
 def _border_walls(arena: tuple[float, float, float]) -> list[tuple[tuple[float, float], ...]]:
     """The border walls' inner faces on the floor, each only as long as the arena's side (so
     neighbours do not overlap at the corners): its two ends, ordered so that the face is
@@ -436,6 +454,12 @@ def _frustum_normals(camera: CameraModel) -> np.ndarray:
 
 
 @lru_cache(maxsize=16)
+def _frustum_normals_list(camera: CameraModel) -> list[list[float]]:
+    """`_frustum_normals` as the lists of their forward, left and up components."""
+    return list(_frustum_normals(camera).T.tolist())
+
+
+@lru_cache(maxsize=16)
 def _wedge_slope(camera: CameraModel) -> float:
     """tan of the largest horizontal angle between the robot's heading and a pixel ray, a
     little widened: |left| <= slope * forward holds everywhere in the view pyramid.  The image
@@ -504,16 +528,17 @@ class _Raster:
         shade = np.where(
             geometry.face_top[chosen], 1.0, _side_shade(normals[:, 0], normals[:, 1], view.lamp)
         )
-        colours = np.rint(geometry.face_rgb[chosen] * shade[:, None]).astype(np.int64).tolist()
+        rgb = np.rint(geometry.face_rgb[chosen] * shade[:, None]).astype(np.int64).tolist()
+        colours = list(map(tuple, rgb))
         corners = geometry.face_corners[chosen]
         if walls:
             where = {f: i for i, f in enumerate(chosen.tolist()) if f >= geometry.border}
             for k, quad in walls.items():
                 corners[where[geometry.border + k]] = quad
-        x, y = _image_polygons(view, view.to_camera(corners))
-        k, n = x.shape
-        nxt = _NEXT[k]
-        ex, ey = x[nxt] - x, y[nxt] - y
+        xy = _image_polygons(view, corners)
+        k, n = xy.shape[1:]
+        x, y = xy
+        ex, ey = xy[:, _NEXT[k]] - xy
         # Faces are wound counter-clockwise round their outward normals, so a face in front
         # of the camera is clockwise in the image (rows grow downward): its inside is right of
         # each edge.  A row's run is bounded on the left by the edges going down (ey > 0), on
@@ -523,18 +548,21 @@ class _Raster:
         # a right bound (-inf for edges that are not that bound).
         edges = np.empty((3, k, n))
         np.divide(ex, ey + (ey == 0.0), out=edges[0])
-        crossing = x - edges[0] * y
-        edges[1] = np.where(ey > 0.0, crossing, -np.inf)
-        edges[2] = np.where(ey < 0.0, -crossing, -np.inf)
-        top, bottom = np.ceil(y.min(axis=0)), np.floor(y.max(axis=0))
-        first = np.maximum(top, 0.0).astype(np.int64)
-        counts = np.maximum(np.minimum(bottom, height - 1.0).astype(np.int64) - first + 1, 0)
-        # One entry per face and row it spans.
-        face = np.repeat(np.arange(n), counts)
-        if len(face) == 0:
+        crossing = (x - edges[0] * y) * _SIGNS
+        edges[1:] = np.where(np.sign(ey) == _SIGNS, crossing, -np.inf)
+        # One entry per face and image row it spans.
+        counts, shifts = [], []
+        total = 0
+        for top, bottom in zip(y.min(axis=0).tolist(), y.max(axis=0).tolist(), strict=True):
+            first = max(math.ceil(top), 0)
+            count = max(min(math.floor(bottom), height - 1) - first + 1, 0)
+            counts.append(count)
+            shifts.append(first - total)
+            total += count
+        if total == 0:
             return
-        start = np.cumsum(counts) - counts
-        row = np.arange(len(face)) + np.repeat(first - start, counts)
+        face = np.repeat(np.arange(n), counts)
+        row = np.arange(total) + np.repeat(shifts, counts)
         # The left bound is the largest left crossing, the right one the smallest right
         # crossing, taken as minus the largest of the negated ones.
         per_row = edges[:, :, face]
@@ -542,35 +570,35 @@ class _Raster:
         columns = np.ceil(bounds.max(axis=1))
         low, high = _end_limits(width)
         np.minimum(np.maximum(columns, low), high, out=columns)
-        lo, hi = columns.astype(np.int32) * _INT_SIGNS
-        # Staircase corners: each row's end, then the corner stepping to the next row's end
-        # along the inside of both rows; left ends top down, right ends likewise.
-        row = row.astype(np.int32)
-        lo_next, hi_next = np.concatenate((lo[1:], lo[:1])), np.concatenate((hi[1:], hi[:1]))
-        left_ends = np.empty((len(face), 4), dtype=np.int32)
-        left_ends[:, 0], left_ends[:, 1] = lo, row
-        np.maximum(lo, lo_next, out=left_ends[:, 2])
-        np.add(row, lo_next <= lo, out=left_ends[:, 3])
-        right_ends = np.empty((len(face), 4), dtype=np.int32)
-        right_ends[:, 0], right_ends[:, 1] = hi, row
-        np.minimum(hi, hi_next, out=right_ends[:, 2])
-        np.add(row, hi_next >= hi, out=right_ends[:, 3])
-        left_ends, right_ends = left_ends.reshape(-1, 2), right_ends.reshape(-1, 2)
+        ends = columns.astype(np.int32) * _INT_SIGNS
+        lo, hi = ends
+        lo_next, hi_next = np.concatenate((ends[:, 1:], ends[:, :1]), axis=1)
+        # Staircase vertices, three per row and side: the row's end, then the step to the next
+        # row's end along the inside of both rows (across on this row, then down, for an end
+        # moving inward; down, then across on the next row, for one moving outward).  The
+        # right ends are listed top down too, and reversed per staircase.
+        stairs = np.empty((2, total, 3, 2), dtype=np.int32)
+        stairs[..., 1] = row[:, None] + _STEP_DOWN
+        stairs[:, :, 0, 0] = ends
+        np.maximum(lo, lo_next, out=stairs[0, :, 1, 0])
+        np.minimum(hi, hi_next, out=stairs[1, :, 1, 0])
+        stairs[:, :, 2, 0] = stairs[:, :, 1, 0]
+        left_ends, right_ends = stairs.reshape(2, -1, 2)
         # A staircase runs over consecutive rows of a face that have pixels and share a column.
         filled = lo <= hi
         joined = filled & (lo_next <= hi) & (lo <= hi_next)
         joined[:-1] &= (face[:-1] == face[1:]) & filled[1:]
         joined[-1] = False
-        ends = np.flatnonzero(filled & ~joined).tolist()
-        starts = np.flatnonzero(filled & ~np.concatenate(([False], joined[:-1]))).tolist()
+        ends_at = np.flatnonzero(filled & ~joined).tolist()
+        starts_at = np.flatnonzero(filled & ~np.concatenate(([False], joined[:-1]))).tolist()
         face_list, row_list = face.tolist(), row.tolist()
-        for a, b in zip(starts, ends, strict=True):
+        for a, b in zip(starts_at, ends_at, strict=True):
             f = face_list[a]
             owner = owners[f]
-            stairs = np.concatenate(
-                (left_ends[2 * a : 2 * b + 1], right_ends[2 * a : 2 * b + 1][::-1])
+            polygon = np.concatenate(
+                (left_ends[3 * a : 3 * b + 1], right_ends[3 * a : 3 * b + 1][::-1])
             )
-            self.runs.setdefault(owner, []).append((tuple(colours[f]), stairs))
+            self.runs.setdefault(owner, []).append((colours[f], polygon))
             first_row, last_row = self.rows.get(owner, (row_list[a], row_list[b]))
             self.rows[owner] = (min(first_row, row_list[a]), max(last_row, row_list[b]))
 
@@ -590,6 +618,7 @@ class _Raster:
 _NEXT = {4: np.array([1, 2, 3, 0]), 5: np.array([1, 2, 3, 4, 0])}
 _SIGNS = np.array([1.0, -1.0])[:, None, None]
 _INT_SIGNS = np.array([[1], [-1]], dtype=np.int32)
+_STEP_DOWN = np.array([0, 0, 1], dtype=np.int32)
 
 
 @lru_cache(maxsize=16)
@@ -599,32 +628,30 @@ def _end_limits(width: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array([[0.0], [1.0 - width]]), np.array([[float(width)], [1.0]])
 
 
-def _image_polygons(view: _View, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Image columns and rows, each (k, F), of (F, 4, 3) camera-space convex quadrilaterals,
-    clipped to the near plane first; k is 5 if any needed clipping (shorter ones repeat their
-    last vertex), and a face wholly behind the near plane becomes a point above the image,
-    covering no pixel."""
-    cut = np.flatnonzero(corners[..., 2].min(axis=1) < _NEAR_M).tolist()
+def _image_polygons(view: _View, corners: np.ndarray) -> np.ndarray:
+    """(2, k, F) image columns and rows of (F, 4, 3) world convex quadrilaterals, clipped
+    to the near plane first; k is 5 if any needed clipping (shorter ones repeat their last
+    vertex), and a face wholly behind the near plane becomes a point above the image, covering
+    no pixel."""
+    image = (corners - view.position) @ view.projection
+    depth = image[..., 2]
+    cut = np.flatnonzero(depth.min(axis=1) < _NEAR_M).tolist()
     gone = []
     if cut:
-        clipped = np.empty((len(corners), 5, 3))
-        clipped[:, :4] = corners
-        clipped[:, 4] = corners[:, 3]
+        camera = view.to_camera(corners)
+        clipped = np.concatenate([camera, camera[:, 3:]], axis=1)
         for i in cut:
-            kept = _clip_near(corners[i].tolist())
+            kept = _clip_near(camera[i].tolist())
             if len(kept) >= 3:
                 clipped[i] = kept + kept[-1:] * (5 - len(kept))
             else:
                 clipped[i] = (0.0, 0.0, 1.0)
                 gone.append(i)
-        corners = clipped
-    camera = view.camera
-    right, down, depth = corners.T
-    scale = camera.focal_px / depth
-    cols = right * scale + (camera.width / 2.0 - 0.5)
-    rows = down * scale + (camera.height / 2.0 - 0.5)
-    rows[:, gone] = -1.0
-    return cols, rows
+        image = clipped @ view.principal.T
+    image = image.T
+    xy = image[:2] / image[2]
+    xy[1, :, gone] = -1.0
+    return xy
 
 
 def _clip_near(polygon: list[list[float]]) -> list[list[float]]:

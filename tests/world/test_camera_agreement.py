@@ -49,8 +49,9 @@ ARENA_SEEDS = (0, 1, 2, 3)
 POSES_PER_ARENA = 60
 
 EXACT_SHARE = 0.9999
-"""Least share of all pixels that must be identical.  Measured: 0.999999 (a few pixels in a
-million differ by one level, float32 rounding of robot bodies cast in the robot's frame)."""
+"""Least share of all pixels that must be identical.  Measured: 0.999998 (4 of the 429 frames
+differ, each in one pixel of a robot body by one level: the rasterizer casts bodies in the
+robot's frame, which rounds differently in float32)."""
 TOLERANCE = 2
 CLOSE_SHARE = 0.99999
 """Least share of pixels within TOLERANCE levels in every channel.  Measured: 1.0."""
