@@ -7,8 +7,9 @@ Both render the same seeded poses of one 2x2 m arena (30 cubes from `world.scena
 6 robots spawned by `Simulation.spawn`), noise off: the rasterizer from `Simulation.scene()`,
 the reference from that scene with the border as four boxes
 (`tests/world/camera_reference.with_border_boxes`).  Each renderer draws all the poses in a
-block, the two alternating for three blocks each after a warm-up frame; a figure is the median
-block's wall time per frame, and the ratio of the two medians is the headline.  (Interleaving
+block, the two alternating for five blocks each after a warm-up frame; a figure is the median
+block's wall time per frame (the best block's beside it), and the ratio of the two medians is
+the headline.  (Interleaving
 the two frame by frame would charge the rasterizer for the caches the ray caster's large
 temporaries evict.)  Only meaningful on an otherwise idle machine (the load average is
 printed).
@@ -36,7 +37,7 @@ from world.model import CameraModel  # noqa: E402
 from world.scenario import generate  # noqa: E402
 from world.sim import Simulation  # noqa: E402
 
-BLOCKS = 3
+BLOCKS = 5
 
 
 def block(
@@ -75,9 +76,10 @@ def main() -> None:
         new.append(block(camera.render, cam, poses, scene))
         ref.append(block(camera_reference.render, cam, poses, boxed))
     new_ms, ref_ms = 1e3 * statistics.median(new), 1e3 * statistics.median(ref)
+    best_new, best_ref = 1e3 * min(new), 1e3 * min(ref)
     print(f"load average {os.getloadavg()[0]:.2f}, {args.poses} poses, arena seed {args.seed}")
-    print(f"reference ray caster  {ref_ms:7.3f} ms/frame")
-    print(f"rasterizer            {new_ms:7.3f} ms/frame")
+    print(f"reference ray caster  {ref_ms:7.3f} ms/frame  (best block {best_ref:.3f})")
+    print(f"rasterizer            {new_ms:7.3f} ms/frame  (best block {best_new:.3f})")
     print(f"ratio                 {ref_ms / new_ms:7.1f}x")
 
 

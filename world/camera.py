@@ -228,7 +228,7 @@ class _View:
     def in_view(self, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
         """Mask of the bounding spheres that reach into the view pyramid: conservative, it never
         drops a visible object."""
-        return np.asarray(((centres - self.position) @ self.frustum).min(axis=1) >= -radii)
+        return np.asarray(np.minimum.reduce((centres - self.position) @ self.frustum, 1) >= -radii)
 
     def in_wedge(
         self, a: tuple[float, float], b: tuple[float, float]
@@ -520,7 +520,7 @@ class _Raster:
             walls = _border_in_view(view, geometry.arena)
             for k in range(4):
                 facing[geometry.border + k] &= k in walls
-        chosen = np.flatnonzero(facing)
+        chosen = facing.nonzero()[0]
         if len(chosen) == 0:
             return
         owners = geometry.face_owner[chosen].tolist()
@@ -553,7 +553,8 @@ class _Raster:
         # One entry per face and image row it spans.
         counts, shifts = [], []
         total = 0
-        for top, bottom in zip(y.min(axis=0).tolist(), y.max(axis=0).tolist(), strict=True):
+        tops, bottoms = np.minimum.reduce(y).tolist(), np.maximum.reduce(y).tolist()
+        for top, bottom in zip(tops, bottoms, strict=True):
             first = max(math.ceil(top), 0)
             count = max(min(math.floor(bottom), height - 1) - first + 1, 0)
             counts.append(count)
@@ -561,13 +562,13 @@ class _Raster:
             total += count
         if total == 0:
             return
-        face = np.repeat(np.arange(n), counts)
-        row = np.arange(total) + np.repeat(shifts, counts)
+        face = np.arange(n).repeat(counts)
+        row = np.arange(total) + np.array(shifts).repeat(counts)
         # The left bound is the largest left crossing, the right one the smallest right
         # crossing, taken as minus the largest of the negated ones.
         per_row = edges[:, :, face]
         bounds = (per_row[0] * row) * _SIGNS + per_row[1:]
-        columns = np.ceil(bounds.max(axis=1))
+        columns = np.ceil(np.maximum.reduce(bounds, 1))
         low, high = _end_limits(width)
         np.minimum(np.maximum(columns, low), high, out=columns)
         ends = columns.astype(np.int32) * _INT_SIGNS
@@ -589,8 +590,8 @@ class _Raster:
         joined = filled & (lo_next <= hi) & (lo <= hi_next)
         joined[:-1] &= (face[:-1] == face[1:]) & filled[1:]
         joined[-1] = False
-        ends_at = np.flatnonzero(filled & ~joined).tolist()
-        starts_at = np.flatnonzero(filled & ~np.concatenate(([False], joined[:-1]))).tolist()
+        ends_at = (filled & ~joined).nonzero()[0].tolist()
+        starts_at = (filled & ~np.concatenate(([False], joined[:-1]))).nonzero()[0].tolist()
         face_list, row_list = face.tolist(), row.tolist()
         for a, b in zip(starts_at, ends_at, strict=True):
             f = face_list[a]
@@ -635,7 +636,7 @@ def _image_polygons(view: _View, corners: np.ndarray) -> np.ndarray:
     no pixel."""
     image = (corners - view.position) @ view.projection
     depth = image[..., 2]
-    cut = np.flatnonzero(depth.min(axis=1) < _NEAR_M).tolist()
+    cut = (np.minimum.reduce(depth, 1) < _NEAR_M).nonzero()[0].tolist()
     gone = []
     if cut:
         camera = view.to_camera(corners)
