@@ -337,17 +337,17 @@ class _Boxes:
 
 
 @lru_cache(maxsize=16)
-def _border_walls(arena: tuple[float, float, float]) -> list[tuple[tuple[float, float], ...]]:
+def _border_walls(arena: tuple[float, float, float]) -> tuple[tuple[tuple[float, float], ...], ...]:
     """The border walls' inner faces on the floor, each only as long as the arena's side (so
     neighbours do not overlap at the corners): its two ends, ordered so that the face is
     counter-clockwise round its normal, and that normal, facing into the arena."""
     w, h, _ = arena
-    return [
+    return (
         ((w, 0.0), (0.0, 0.0), (0.0, 1.0)),
         ((0.0, h), (w, h), (0.0, -1.0)),
         ((0.0, 0.0), (0.0, h), (1.0, 0.0)),
         ((w, h), (w, 0.0), (-1.0, 0.0)),
-    ]
+    )
 
 
 def _border(arena: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -534,7 +534,8 @@ class _Raster:
         if walls:
             where = {f: i for i, f in enumerate(chosen.tolist()) if f >= geometry.border}
             for k, quad in walls.items():
-                corners[where[geometry.border + k]] = quad
+                if geometry.border + k in where:
+                    corners[where[geometry.border + k]] = quad
         xy = _image_polygons(view, corners)
         k, n = xy.shape[1:]
         x, y = xy
