@@ -510,8 +510,8 @@ class _Raster:
         width, height = camera.width, camera.height
         self.runs: dict[int, list[tuple[tuple[int, int, int], np.ndarray]]] = {}
         """Per owner (-1 for the border), its faces' staircases: (colour, vertices)."""
-        self.rows: dict[int, tuple[int, int]] = {}
-        """Per owner, the first and last image row it covers."""
+        self.bounds: dict[int, tuple[float, float, float, float]] = {}
+        """Per owner, an image box (col0, row0, col1, row1) holding its faces."""
         seen = view.in_view(geometry.centres, geometry.radii)
         facing = geometry.face_planes @ view.position > geometry.face_offsets
         facing &= np.concatenate((seen, [True]))[geometry.face_owner]
@@ -554,13 +554,17 @@ class _Raster:
         # One entry per face and image row it spans.
         counts, shifts = [], []
         total = 0
-        tops, bottoms = np.minimum.reduce(y).tolist(), np.maximum.reduce(y).tolist()
-        for top, bottom in zip(tops, bottoms, strict=True):
+        low, high = np.minimum.reduce(xy, 1).tolist(), np.maximum.reduce(xy, 1).tolist()
+        for owner, left, top, right, bottom in zip(owners, *low, *high, strict=True):
             first = max(math.ceil(top), 0)
             count = max(min(math.floor(bottom), height - 1) - first + 1, 0)
             counts.append(count)
             shifts.append(first - total)
             total += count
+            if count:
+                known = self.bounds.get(owner)
+                box = (left, top, right, bottom)
+                self.bounds[owner] = box if known is None else _union(known, box)
         if total == 0:
             return
         face = np.arange(n).repeat(counts)
@@ -570,8 +574,8 @@ class _Raster:
         per_row = edges[:, :, face]
         bounds = (per_row[0] * row) * _SIGNS + per_row[1:]
         columns = np.ceil(np.maximum.reduce(bounds, 1))
-        low, high = _end_limits(width)
-        np.minimum(np.maximum(columns, low), high, out=columns)
+        floor, ceiling = _end_limits(width)
+        np.minimum(np.maximum(columns, floor), ceiling, out=columns)
         ends = columns.astype(np.int32) * _INT_SIGNS
         lo, hi = ends
         lo_next, hi_next = np.concatenate((ends[:, 1:], ends[:, :1]), axis=1)
@@ -593,21 +597,18 @@ class _Raster:
         joined[-1] = False
         ends_at = (filled & ~joined).nonzero()[0].tolist()
         starts_at = (filled & ~np.concatenate(([False], joined[:-1]))).nonzero()[0].tolist()
-        face_list, row_list = face.tolist(), row.tolist()
+        face_list = face.tolist()
         for a, b in zip(starts_at, ends_at, strict=True):
             f = face_list[a]
-            owner = owners[f]
             polygon = np.concatenate(
                 (left_ends[3 * a : 3 * b + 1], right_ends[3 * a : 3 * b + 1][::-1])
             )
-            self.runs.setdefault(owner, []).append((colours[f], polygon))
-            first_row, last_row = self.rows.get(owner, (row_list[a], row_list[b]))
-            self.rows[owner] = (min(first_row, row_list[a]), max(last_row, row_list[b]))
+            self.runs.setdefault(owners[f], []).append((colours[f], polygon))
 
     def items(self, geometry: _Boxes) -> list[_Item]:
         """The boxes with pixels to fill."""
         return [
-            _Item(geometry.footprints[owner], self.rows[owner], runs=runs)
+            _Item(geometry.footprints[owner], self.bounds[owner], runs=runs)
             for owner, runs in self.runs.items()
             if owner >= 0
         ]
@@ -615,6 +616,12 @@ class _Raster:
     def paint(self, image: np.ndarray, owner: int) -> None:
         for rgb, stairs in self.runs.get(owner, ()):
             cv2.fillConvexPoly(image, stairs, rgb)
+
+
+def _union(
+    a: tuple[float, float, float, float], b: tuple[float, float, float, float]
+) -> tuple[float, float, float, float]:
+    return min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])
 
 
 _NEXT = {4: np.array([1, 2, 3, 0]), 5: np.array([1, 2, 3, 4, 0])}
@@ -684,7 +691,7 @@ def _cylinder_items(view: _View, scene: Scene) -> list[_Item]:
             bbox = _cylinder_bbox(view, cx, cy, radius, height)
             if bbox is not None:
                 footprint = _Footprint((), (cx, cy), radius)
-                items.append(_Item(footprint, (bbox[1], bbox[3]), cylinder=(i, bbox)))
+                items.append(_Item(footprint, bbox, cylinder=(i, bbox)))
     return items
 
 
@@ -825,8 +832,8 @@ class _Item:
     """An object in view: box faces to fill, or a cylinder to ray cast."""
 
     footprint: _Footprint
-    rows: tuple[int, int]
-    """First and last image row it may cover."""
+    bbox: tuple[float, float, float, float]
+    """An image box (col0, row0, col1, row1) holding all it may cover."""
     runs: list[tuple[tuple[int, int, int], np.ndarray]] = field(default_factory=list)
     """Staircase polygons of `_Raster` to fill, with their colours."""
     cylinder: tuple[int, tuple[int, int, int, int]] | None = None
@@ -846,26 +853,22 @@ def _draw_order(items: list[_Item], camera_xy: tuple[float, float]) -> list[_Ite
     from above, a ray from the camera meets its footprint first.  Of two disjoint convex
     footprints, the one on the camera's side of a line separating them is in front.  (Ordering
     by distance alone gets long walls wrong: a cube near a wall's far end is nearer the wall's
-    centre than the camera is.)  Only pairs that share image rows and bearings from the
-    camera need telling apart; the rest, and footprints pressed into one another, are drawn
-    far to near.
+    centre than the camera is; it also gets cubes wrong, in 0.8 % of pairs close enough to hide
+    one another.)  Only pairs whose image boxes overlap need telling apart; the rest, and
+    footprints pressed into one another, are drawn far to near.
     """
-    sights = [_sight(item.footprint, camera_xy) for item in items]
-    by_distance = sorted(range(len(items)), key=lambda i: -sights[i][0])
+    cx, cy = camera_xy
+    distance = [math.hypot(i.footprint.centre[0] - cx, i.footprint.centre[1] - cy) for i in items]
+    by_distance = sorted(range(len(items)), key=lambda i: -distance[i])
     rank = {i: n for n, i in enumerate(by_distance)}
     after: list[list[int]] = [[] for _ in items]
     """after[i]: the items to be drawn after item i."""
     waiting = [0] * len(items)
     for n, i in enumerate(by_distance):
-        _, bearing, low, high = sights[i]
-        top, bottom = items[i].rows
+        a = items[i].bbox
         for j in by_distance[n + 1 :]:
-            other_top, other_bottom = items[j].rows
-            if other_top > bottom or top > other_bottom:
-                continue
-            _, other, other_low, other_high = sights[j]
-            turn = (other - bearing + math.pi) % (2.0 * math.pi) - math.pi
-            if turn + other_low > high or low > turn + other_high:
+            b = items[j].bbox
+            if a[0] > b[2] or b[0] > a[2] or a[1] > b[3] or b[1] > a[3]:
                 continue
             front = _in_front(items[i].footprint, items[j].footprint, camera_xy)
             if front is not None:
@@ -886,29 +889,6 @@ def _draw_order(items: list[_Item], camera_xy: tuple[float, float]) -> list[_Ite
         done = set(order)
         order += [i for i in by_distance if i not in done]
     return [items[i] for i in order]
-
-
-def _sight(
-    footprint: _Footprint, camera_xy: tuple[float, float]
-) -> tuple[float, float, float, float]:
-    """How a footprint lies from the camera: the distance and bearing of its centre, and the
-    bearings of its ends relative to that (the whole circle if it surrounds the camera)."""
-    cx, cy = camera_xy
-    x, y = footprint.centre
-    distance = math.hypot(x - cx, y - cy)
-    bearing = math.atan2(y - cy, x - cx)
-    if footprint.corners:
-        turns = [
-            (math.atan2(py - cy, px - cx) - bearing + math.pi) % (2.0 * math.pi) - math.pi
-            for px, py in footprint.corners
-        ]
-        low, high = min(turns), max(turns)
-        if high - low < math.pi:
-            return distance, bearing, low, high
-    elif distance > footprint.radius:
-        half = math.asin(footprint.radius / distance)
-        return distance, bearing, -half, half
-    return distance, bearing, -math.pi, math.pi
 
 
 def _in_front(a: _Footprint, b: _Footprint, camera_xy: tuple[float, float]) -> bool | None:
