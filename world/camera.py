@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
 import cv2
@@ -108,13 +108,16 @@ class Scene:
                     f"Scene.{name} has shape {np.shape(getattr(self, name))}, expected {shape}"
                 )
 
-    def without_cylinders(self, drop: np.ndarray) -> Scene:
-        """This scene without the cylinders where the (K,) mask `drop` is True, sharing the
-        work done once per scene for its boxes."""
-        keep = ~np.asarray(drop, dtype=bool)
-        scene = replace(self, cylinders=self.cylinders[keep], cylinder_rgb=self.cylinder_rgb[keep])
-        scene.__dict__["_boxes"] = self._boxes
-        return scene
+    def with_boxes_of(self, other: Scene) -> Scene:
+        """This scene, taking over the box work `other` did if their boxes are the same: the
+        cubes lie still between most steps."""
+        if (
+            self.arena == other.arena
+            and np.array_equal(self.boxes, other.boxes)
+            and np.array_equal(self.box_rgb, other.box_rgb)
+        ):
+            self.__dict__["_boxes"] = other._boxes
+        return self
 
     @cached_property
     def _boxes(self) -> _Boxes:

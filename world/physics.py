@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pymunk
@@ -34,13 +35,18 @@ GRAVITY = 9.81
 CUBE_FRICTION_MU = 0.5
 ROBOT_FLOOR_MU = 0.8
 WALL_RADIUS = 0.05
-SUBSTEPS = 4
+SUBSTEPS = 2
 SLEEP_AFTER_S = 0.5
 """A body slower than IDLE_SPEED_MPS for this long sleeps until something touches it."""
 IDLE_SPEED_MPS = 1e-3
 GROOVE_HALF_M = 1e3
 """Half length of a robot's grip groove: far longer than any arena, so it never ends."""
 CAT_WALL, CAT_CUBE, CAT_ROBOT = 0b001, 0b010, 0b100
+_BODY: Any = pymunk.Body  # typed as overloads, the properties' setters are not visible to mypy
+_SET_POSITION = _BODY.position.fset
+_SET_ANGLE = _BODY.angle.fset
+_SET_VELOCITY = _BODY.velocity.fset
+_SET_ANGULAR_VELOCITY = _BODY.angular_velocity.fset
 _F = pymunk.batch.BodyFields
 BATCH_FIELDS = _F.BODY_ID | _F.ANGLE | _F.POSITION | _F.VELOCITY | _F.ANGULAR_VELOCITY
 """Packed in this order (`pymunk.batch.get_body_layout`): angle, x, y, vx, vy, omega."""
@@ -52,14 +58,19 @@ class _Order:
 
     ids: np.ndarray
     row: dict[int, int]
-    margins: np.ndarray
-    """(N, 1); 0 for bodies kept in no table (control bodies), which never flags them."""
+    low: np.ndarray
+    """(N, 1): how near x and y may come to 0; 0 for bodies kept in no table (control
+    bodies), which never flags them."""
+    high: np.ndarray
+    """(N, 2): how near x and y may come to the width and height."""
 
     @staticmethod
-    def of(ids: np.ndarray, margins: dict[int, tuple[pymunk.Body, float]]) -> _Order:
+    def of(
+        ids: np.ndarray, margins: dict[int, tuple[pymunk.Body, float]], size: tuple[float, float]
+    ) -> _Order:
         keys = [int(i) for i in ids]
-        column = [margins[k][1] if k in margins else 0.0 for k in keys]
-        return _Order(ids, {k: i for i, k in enumerate(keys)}, np.array(column).reshape(-1, 1))
+        low = np.array([margins[k][1] if k in margins else 0.0 for k in keys]).reshape(-1, 1)
+        return _Order(ids, {k: i for i, k in enumerate(keys)}, low, np.array(size) - low)
 
 
 @dataclass
@@ -84,10 +95,11 @@ class RobotBody:
         The control body is put back on the robot's pose (x, y, heading; read from the body
         unless given) first: the grip's groove runs through it along the heading."""
         x, y, heading = pose or (*self.body.position, self.body.angle)
-        self.control.position = (x, y)
-        self.control.angle = heading
-        self.control.velocity = (v * math.cos(heading), v * math.sin(heading))
-        self.control.angular_velocity = w
+        # The property setters themselves: pymunk's attribute hook costs as much again.
+        _SET_POSITION(self.control, (x, y))
+        _SET_ANGLE(self.control, heading)
+        _SET_VELOCITY(self.control, (v * math.cos(heading), v * math.sin(heading)))
+        _SET_ANGULAR_VELOCITY(self.control, w)
 
     def set_traction(self, force: float) -> None:
         """Wheel force: the drive force when alive, floor friction when inert."""
@@ -123,6 +135,11 @@ class Arena:
         self._order: _Order | None = None
         """How the bodies of `_state` are ordered; rebuilt when a body comes, goes, sleeps
         or wakes."""
+        self._cube_keys: list[int] = []
+        """The pymunk ids of `cubes`, in their order."""
+        self.version = 0
+        """Counts changes to what is in the arena (bodies come and go, robots die and come
+        back), for caches of what it shows."""
         self._build_walls()
         for pose in scenario.cubes:
             self.add_cube(pose)
@@ -157,15 +174,17 @@ class Arena:
         gear.max_force = CUBE_FRICTION_MU * mass * GRAVITY * size / 2
         self.space.add(body, shape, pivot, gear)
         self.cubes.append(body)
+        self._cube_keys.append(body.id)
         self._cube_joints[body] = (pivot, gear)
         self._margins[body.id] = (body, size / 2)
-        self._order = None
+        self._changed()
         return body
 
     def remove_cube(self, index: int) -> None:
         body = self.cubes.pop(index)
+        del self._cube_keys[index]
         del self._margins[body.id]
-        self._order = None
+        self._changed()
         self.space.remove(body, *body.shapes, *self._cube_joints.pop(body))
 
     def add_robot(self, robot_id: int, pose: Pose, model: RobotModel) -> RobotBody:
@@ -191,13 +210,13 @@ class Arena:
         robot.set_traction(model.drive_force_n)
         self.robots[robot_id] = robot
         self._margins[body.id] = (body, model.radius_m)
-        self._order = None
+        self._changed()
         return robot
 
     def remove_robot(self, robot_id: int) -> None:
         r = self.robots.pop(robot_id)
         del self._margins[r.body.id]
-        self._order = None
+        self._changed()
         self.space.remove(r.body, r.shape, r.control, r.pivot, r.gear, r.grip)
 
     def make_inert(self, robot_id: int) -> None:
@@ -208,10 +227,17 @@ class Arena:
         r.body.velocity = (0.0, 0.0)
         r.body.angular_velocity = 0.0
         r.set_traction(ROBOT_FLOOR_MU * r.model.mass_kg * GRAVITY)
+        self.version += 1
 
     def revive(self, robot_id: int) -> None:
         r = self.robots[robot_id]
         r.set_traction(r.model.drive_force_n)
+        self.version += 1
+
+    def _changed(self) -> None:
+        """A body came or went: the batch read's order is stale until the next step."""
+        self._order = None
+        self.version += 1
 
     def step(self, dt: float) -> None:
         """Advance dt seconds in fixed substeps, then keep every body inside the arena."""
@@ -230,7 +256,8 @@ class Arena:
         floats = np.frombuffer(self._batch.float_buf(), dtype=np.float64)
         self._state = floats.reshape(len(ids), -1).copy()
         if self._order is None or not np.array_equal(self._order.ids, ids):
-            self._order = _Order.of(ids, self._margins)
+            size = (self.scenario.width, self.scenario.height)
+            self._order = _Order.of(ids, self._margins, size)
 
     def _contain(self) -> None:
         """Last line of defence: no speed ever tunnels a body through the border walls.
@@ -238,13 +265,16 @@ class Arena:
         Only a body that is out is written (writing a body wakes it), and its row of the
         batch is corrected with it."""
         assert self._order is not None
-        xy, margin = self._state[:, 1:3], self._order.margins
-        size = np.array([self.scenario.width, self.scenario.height])
-        for index in np.flatnonzero(np.any((xy < margin) | (xy > size - margin), axis=1)):
+        xy = self._state[:, 1:3]
+        out = (xy < self._order.low) | (xy > self._order.high)
+        if not out.any():
+            return
+        w, h = self.scenario.width, self.scenario.height
+        for index in np.flatnonzero(out.any(axis=1)):
             body, m = self._margins[int(self._order.ids[index])]
             x, y = body.position
-            cx = min(max(x, m), size[0] - m)
-            cy = min(max(y, m), size[1] - m)
+            cx = min(max(x, m), w - m)
+            cy = min(max(y, m), h - m)
             body.position = (cx, cy)
             vx, vy = body.velocity
             body.velocity = (0.0 if cx != x else vx, 0.0 if cy != y else vy)
@@ -272,7 +302,15 @@ class Arena:
         return vx * np.cos(angle) + vy * np.sin(angle), w
 
     def cube_poses(self) -> list[Pose]:
-        return [Pose(b.position.x, b.position.y, b.angle) for b in self.cubes]
+        return [Pose(x, y, theta) for x, y, theta in self.cube_array().tolist()]
+
+    def cube_array(self) -> np.ndarray:
+        """(N, 3) x, y, theta of every cube, in the order of `cubes`: from the last step's
+        batch read when every cube is in it."""
+        if self._order is not None and all(k in self._order.row for k in self._cube_keys):
+            rows = [self._order.row[key] for key in self._cube_keys]
+            return self._state[rows][:, [1, 2, 0]]
+        return np.array([(*b.position, b.angle) for b in self.cubes], float).reshape(-1, 3)
 
     def robot_pose(self, robot_id: int) -> Pose:
         row = self._row(robot_id)

@@ -32,6 +32,8 @@ from world.scenario import free_pose
 
 DT = 0.01
 """Fixed physics step (s); lockstep time advances in whole steps."""
+ROBOT_HEIGHT_M = 0.08
+"""Height of a robot body as cameras see it."""
 ENCODER_STREAM = 0xE7C0
 """Seeds each robot's wheel-encoder noise, apart from the stream of its other sensors."""
 ALIVE, INERT = "alive", "inert"
@@ -64,6 +66,8 @@ class Simulation:
         self.arena = Arena(self.scenario)
         self.robots: dict[int, RobotRecord] = {}
         self.drives = DriveBank(self.model, self.scenario.noise)
+        self._scene: tuple[tuple[float, int], camera.Scene] | None = None
+        """The scene of `scene()` and the (time, arena version) it shows."""
 
     @property
     def noise(self) -> NoiseModel:
@@ -173,7 +177,7 @@ class Simulation:
             p.x,
             p.y,
             p.theta,
-            self.scene(exclude=robot_id),
+            self.scene(),
             self.noise.camera_sigma,
             rec.rng,
         )
@@ -190,60 +194,52 @@ class Simulation:
     def compass(self, robot_id: int) -> float:
         return self.record(robot_id).controller.compass(self.arena.robot_pose(robot_id).theta)
 
-    def scene(self, exclude: int | None = None) -> camera.Scene:
-        """What cameras see: cubes, inner walls, the arena border and every other robot body.
+    def scene(self) -> camera.Scene:
+        """What cameras see: cubes, inner walls, the arena border and every robot body (a
+        camera never sees the body it is on, so one scene serves every robot).
 
-        Built once per physics step, when first asked for, and kept until something it shows
-        changes: the time, the scenario (`reset_cubes` replaces it), the cube bodies (admin
-        operations add and remove them), the robots and their status.  `exclude` masks one
-        robot's body out of the kept scene.
-        """
-        key = (
-            self.t,
-            self.scenario,
-            tuple(self.arena.cubes),
-            tuple((rid, rec.status, self.arena.robots[rid]) for rid, rec in self.robots.items()),
-        )
-        cached = self.__dict__.get("_scene_cache")
-        if cached is None or cached[0] != key:
-            s = self.scenario
-            size, wh = s.cube_size, s.wall_height
-            boxes = [(p.x, p.y, p.theta, size / 2, size / 2, size) for p in self.arena.cube_poses()]
-            boxes += [
-                (
-                    (w.x1 + w.x2) / 2,
-                    (w.y1 + w.y2) / 2,
-                    math.atan2(w.y2 - w.y1, w.x2 - w.x1),
-                    math.hypot(w.x2 - w.x1, w.y2 - w.y1) / 2 + w.thickness / 2,
-                    w.thickness / 2,
-                    wh,
-                )
-                for w in s.walls
-            ]
-            rgb = [CUBE_RGB] * len(self.arena.cubes) + [WALL_RGB] * len(s.walls)
-            cyl, cyl_rgb = [], []
-            for rid, rec in self.robots.items():
-                p = self.arena.robot_pose(rid)
-                cyl.append((p.x, p.y, self.model.radius_m, 0.08))
-                cyl_rgb.append(
-                    hue_rgb(rec.hue) if rec.status == ALIVE else hue_rgb(rec.hue, 0.2, 0.4)
-                )
-            arrays = (
-                np.array(boxes, float).reshape(-1, 6),
-                np.array(rgb, np.uint8).reshape(-1, 3),
-                np.array(cyl, float).reshape(-1, 4),
-                np.array(cyl_rgb, np.uint8).reshape(-1, 3),
-                np.array(list(self.robots), int),
+        Built when first asked for in a physics step, and again only once something it
+        shows has changed: the time, or the arena's bodies (`Arena.version`).  The geometry
+        of unmoved cubes is taken over from the last scene (`Scene.with_boxes_of`)."""
+        key = (self.t, self.arena.version)
+        cached = self._scene
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        s = self.scenario
+        size, wh = s.cube_size, s.wall_height
+        cubes = self.arena.cube_array()
+        boxes = np.empty((len(cubes) + len(s.walls), 6))
+        boxes[: len(cubes), :3] = cubes
+        boxes[: len(cubes), 3:] = (size / 2, size / 2, size)
+        for i, w in enumerate(s.walls, start=len(cubes)):
+            boxes[i] = (
+                (w.x1 + w.x2) / 2,
+                (w.y1 + w.y2) / 2,
+                math.atan2(w.y2 - w.y1, w.x2 - w.x1),
+                math.hypot(w.x2 - w.x1, w.y2 - w.y1) / 2 + w.thickness / 2,
+                w.thickness / 2,
+                wh,
             )
-            for a in arrays:
-                a.setflags(write=False)
-            full = camera.Scene(*arrays[:4], arena=(s.width, s.height, wh))
-            cached = (key, full, arrays[4])
-            self._scene_cache = cached
-        _, full, ids = cached
-        if exclude is None or exclude not in self.robots:
-            return full
-        return full.without_cylinders(ids == exclude)
+        rgb = np.array([CUBE_RGB] * len(cubes) + [WALL_RGB] * len(s.walls), np.uint8)
+        cylinders, cylinder_rgb = [], []
+        for rid, rec in self.robots.items():
+            p = self.arena.robot_pose(rid)
+            cylinders.append((p.x, p.y, self.model.radius_m, ROBOT_HEIGHT_M))
+            alive = rec.status == ALIVE
+            cylinder_rgb.append(hue_rgb(rec.hue) if alive else hue_rgb(rec.hue, 0.2, 0.4))
+        arrays = (
+            boxes,
+            rgb.reshape(-1, 3),
+            np.array(cylinders, float).reshape(-1, 4),
+            np.array(cylinder_rgb, np.uint8).reshape(-1, 3),
+        )
+        for a in arrays:
+            a.setflags(write=False)
+        scene = camera.Scene(*arrays, arena=(s.width, s.height, wh))
+        if cached is not None:
+            scene = scene.with_boxes_of(cached[1])
+        self._scene = (key, scene)
+        return scene
 
     # observers -----------------------------------------------------------------------------
     def cluster_stats(self) -> ClusterStats:

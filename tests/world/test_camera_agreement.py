@@ -106,9 +106,7 @@ def arena_cases() -> Iterator[Case]:
             yield Case(f"arena {seed} pose {k}", CAM, scene, pose)
         for rid in sim.robots:
             p = sim.arena.robot_pose(rid)
-            yield Case(
-                f"arena {seed} robot {rid}", CAM, sim.scene(exclude=rid), (p.x, p.y, p.theta)
-            )
+            yield Case(f"arena {seed} robot {rid}", CAM, sim.scene(), (p.x, p.y, p.theta))
 
 
 def cube_cases() -> Iterator[Case]:
@@ -156,7 +154,7 @@ def robot_cases() -> Iterator[Case]:
                 2: Pose(*ahead(x, y, theta, distance - 0.04, left), 1.0),
             }
             for inert in ((), (2,)):
-                scene = world(robots=others, inert=inert).scene(exclude=1)
+                scene = world(robots=others, inert=inert).scene()
                 yield Case(
                     f"robot {distance} ahead, {left} left, inert {inert}", CAM, scene, (x, y, theta)
                 )
@@ -167,7 +165,7 @@ def robot_cases() -> Iterator[Case]:
         4: Pose(*ahead(x, y, theta, 0.3, 0.2), 0.0),
     }
     cubes = (Pose(*ahead(x, y, theta, 0.27, -0.03), 0.2), Pose(*ahead(x, y, theta, 0.5, 0.0), 0.7))
-    scene = world(cubes=cubes, robots=crowd).scene(exclude=1)
+    scene = world(cubes=cubes, robots=crowd).scene()
     yield Case("robots and cubes among one another", CAM, scene, (x, y, theta))
 
 

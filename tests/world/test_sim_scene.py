@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from world.camera import render
+from world.camera import Scene, render
 from world.model import NoiseModel, Pose, Scenario, Wall
 from world.sim import INERT, Simulation
 
@@ -26,13 +26,23 @@ def cube_xy(sim: Simulation) -> np.ndarray:
 def test_one_scene_per_step_for_every_camera() -> None:
     sim = make_sim()
     assert sim.scene() is sim.scene()
-    assert sim.scene(exclude=1).boxes is sim.scene().boxes
     before = sim.scene()
     sim.record(2).controller.set_speed(0.3, 0.0)
     sim.step()
     after = sim.scene()
     assert after is not before
     assert after.cylinders[1, 0] > before.cylinders[1, 0]
+
+
+def test_the_work_on_unmoved_cubes_is_kept_from_step_to_step() -> None:
+    sim = make_sim()
+    before = sim.scene()
+    sim.step()
+    after = sim.scene()
+    assert after is not before and after._boxes is before._boxes
+    sim.arena.cubes[0].position = (0.6, 0.5)
+    sim.step()
+    assert sim.scene()._boxes is not after._boxes
 
 
 def test_the_scene_shows_the_border_as_the_arena_and_inner_walls_as_boxes() -> None:
@@ -42,20 +52,16 @@ def test_the_scene_shows_the_border_as_the_arena_and_inner_walls_as_boxes() -> N
     assert not scene.boxes.flags.writeable
 
 
-def test_exclude_masks_out_that_robots_body_only() -> None:
-    sim = make_sim()
-    assert len(sim.scene().cylinders) == 2
-    (body,) = sim.scene(exclude=1).cylinders
-    assert tuple(body[:2]) == (sim.arena.robot_pose(2).x, sim.arena.robot_pose(2).y)
-    assert len(sim.scene(exclude=99).cylinders) == 2
-
-
-def test_the_camera_frame_is_the_render_of_the_scene_without_the_own_body() -> None:
+def test_the_camera_frame_is_the_render_of_the_scene_and_never_shows_the_own_body() -> None:
     sim = make_sim()
     p = sim.arena.robot_pose(1)
     frame = sim.camera_frame(1)
-    assert np.array_equal(frame, render(sim.model.camera, p.x, p.y, p.theta, sim.scene(exclude=1)))
-    assert np.array_equal(frame, render(sim.model.camera, p.x, p.y, p.theta, sim.scene()))
+    scene = sim.scene()
+    assert np.array_equal(frame, render(sim.model.camera, p.x, p.y, p.theta, scene))
+    others = Scene(
+        scene.boxes, scene.box_rgb, scene.cylinders[1:], scene.cylinder_rgb[1:], arena=scene.arena
+    )
+    assert np.array_equal(frame, render(sim.model.camera, p.x, p.y, p.theta, others))
 
 
 def test_reset_cubes_rebuilds_it_even_with_as_many_cubes() -> None:
