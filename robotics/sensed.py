@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from world.errors import PayloadError
-from world.protocol import get_float
+from world.protocol import get_float, number
 
 BIG = 1e6
 """Bound on every number of a sensed state; the world's are metres, radians and m/s."""
@@ -53,7 +53,7 @@ def parse_drive(obj: Any) -> DriveFields:
     pose = obj.get("pose")
     if not isinstance(pose, list) or len(pose) != 3:
         raise PayloadError("field 'pose' must be a list [x, y, theta]")
-    x, y, th = (get_float({"v": v}, "v", lo=-BIG, hi=BIG) for v in pose)
+    x, y, th = (number(v, "pose", lo=-BIG, hi=BIG) for v in pose)
     return DriveFields(
         get_float(obj, "t", lo=0.0, hi=1e12),
         _flag(obj, "done"),

@@ -21,6 +21,7 @@ MAX_ADMIN_BYTES = 1 << 20
 MAX_RADIO_BYTES = 1024
 """Radio payload limit, as the EyeNet radio carried short messages (thesis 2.1)."""
 MAX_ROBOT_ID = 9999
+_MISSING = object()
 
 
 @dataclass(frozen=True)
@@ -189,22 +190,32 @@ def get_float(
     default: float | None = None,
 ) -> float:
     """A finite number field within [lo, hi]; bools are not numbers here."""
-    if name not in obj:
+    value = obj.get(name, _MISSING)
+    if value is _MISSING:
         if default is None:
             raise PayloadError(f"missing field {name!r}")
         return default
-    value = obj[name]
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise PayloadError(f"field {name!r} must be a number, not {type(value).__name__}")
-    try:
-        value = float(value)
-    except OverflowError:  # a JSON integer beyond the float range, e.g. 10**400
-        raise PayloadError(f"field {name!r} must be finite") from None
+    return number(value, name, lo=lo, hi=hi)
+
+
+def number(value: Any, name: str, *, lo: float = -math.inf, hi: float = math.inf) -> float:
+    """`value` as a finite float within [lo, hi], or PayloadError naming `name`.
+
+    On every message's hot path, so exact type tests: JSON decodes numbers to int or
+    float only, and a bool is neither here."""
+    kind = type(value)
+    if kind is int:
+        try:
+            value = float(value)
+        except OverflowError:  # a JSON integer beyond the float range, e.g. 10**400
+            raise PayloadError(f"field {name!r} must be finite") from None
+    elif kind is not float:
+        raise PayloadError(f"field {name!r} must be a number, not {kind.__name__}")
     if not math.isfinite(value):
         raise PayloadError(f"field {name!r} must be finite")
     if not lo <= value <= hi:
         raise PayloadError(f"field {name!r}={value} is outside [{lo}, {hi}]")
-    return value
+    return float(value)
 
 
 def get_int(obj: dict[str, Any], name: str, *, lo: int, hi: int, default: int | None = None) -> int:

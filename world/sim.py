@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from world import camera, psd
-from world.drive import DriveBank, VWController
+from world.drive import VWController
 from world.errors import UnknownRobotError
 from world.metrics import ClusterStats, clusters, link_distance_for
 from world.model import (
@@ -65,7 +65,6 @@ class Simulation:
     def __post_init__(self) -> None:
         self.arena = Arena(self.scenario)
         self.robots: dict[int, RobotRecord] = {}
-        self.drives = DriveBank(self.model, self.scenario.noise)
         self._scene: tuple[tuple[float, int], camera.Scene] | None = None
         """The scene of `scene()` and the (time, arena version) it shows."""
 
@@ -103,7 +102,7 @@ class Simulation:
             robot_id,
             secret or secrets.token_hex(16),
             robot_hue(robot_id),
-            self.drives.add(robot_id, rng, encoder),
+            VWController(self.model, self.noise, rng, encoder),
             rng,
         )
         self.robots[robot_id] = record
@@ -121,7 +120,6 @@ class Simulation:
     def remove(self, robot_id: int) -> None:
         self.record(robot_id)
         self.arena.remove_robot(robot_id)
-        self.drives.remove(robot_id)
         del self.robots[robot_id]
 
     def record(self, robot_id: int) -> RobotRecord:
@@ -142,22 +140,20 @@ class Simulation:
     def step(self) -> None:
         """One physics step: controllers command, pymunk integrates, encoders measure.
 
-        The controllers of all robots are stepped at once (`DriveBank`), and the bodies'
-        motion is read in one batch (`Arena.motion`)."""
+        The bodies' motion is read in one batch after the step (`Arena.motion`)."""
         dt = self.dt
-        v, w = self.drives.command(dt)
-        alive = [rid for rid, rec in self.robots.items() if rec.status == ALIVE]
+        alive = []
         for rid, rec in self.robots.items():
-            row = rec.controller.row
             if rec.status == ALIVE:
-                self.arena.drive(rid, float(v[row]), float(w[row]))
+                alive.append(rid)
+                self.arena.drive(rid, *rec.controller.command(dt))
             else:
                 self.arena.drive(rid, 0.0, 0.0)
         self.arena.step(dt)
         if alive:
             forward, turning = self.arena.motion(alive)
-            rows = np.array([self.robots[rid].controller.row for rid in alive], dtype=np.intp)
-            self.drives.measure(rows, forward, turning, dt)
+            for rid, v, w in zip(alive, forward.tolist(), turning.tolist(), strict=True):
+                self.robots[rid].controller.measure(v, w, dt)
         self.t = round(self.t + dt, 9)
 
     # sensors -------------------------------------------------------------------------------
