@@ -22,6 +22,7 @@ import json
 import logging
 import math
 import time
+import weakref
 from typing import Any
 
 import zenoh
@@ -39,6 +40,11 @@ RESOLUTION_S = 0.1
 
 Aligning every robot's wake-ups on one grid bounds the lockstep rounds to ten per
 simulated second, however many robots and tasks there are."""
+
+
+_SPINNING: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, int] = weakref.WeakKeyDictionary()
+"""Per event loop, how many Timers are in `_settle`'s spin right now: bookkeeping of the
+loop, shared by every robot on it, not state of any robot."""
 
 
 def _ready_callbacks(loop: asyncio.AbstractEventLoop) -> int:
@@ -234,11 +240,18 @@ class Timer:
             )
 
     async def _settle(self, loop: asyncio.AbstractEventLoop) -> None:
+        """Until nothing of this robot can run: no request in flight, and nothing ready on
+        the loop but the spin of other robots' Timers settling on the same loop (tests run
+        several robots in one process; each one's spin is one ready callback)."""
         for _ in range(MAX_SETTLE_PASSES):
-            await asyncio.sleep(0)
+            _SPINNING[loop] = _SPINNING.get(loop, 0) + 1
+            try:
+                await asyncio.sleep(0)
+            finally:
+                _SPINNING[loop] -= 1
             if self.link.in_flight:
                 await self.link.idle.wait()
                 continue
-            if _ready_callbacks(loop) == 0:
+            if _ready_callbacks(loop) <= _SPINNING.get(loop, 0):
                 return
         log.warning("robot %d: tasks never settled within a tick", self.link.robot_id)
