@@ -194,6 +194,7 @@ class SIR:
                 if timer.now() >= next_frame:
                     await self.look()
                     next_frame = timer.now() + CAMERA_PERIOD_S
+                    self.d.camera.want(next_frame)
             except WorldUnavailable:
                 continue
             await timer.sleep(PSD_PERIOD_S)

@@ -82,6 +82,7 @@ async def sense(devices: Devices, senses: Senses, status: Status) -> None:
             status.note = f"heard {len(senses.heard)} robots"
         except WorldUnavailable:
             continue
+        d.camera.want(d.timer.now() + CAMERA_EVERY_S)
         await d.timer.sleep(CAMERA_EVERY_S)
 
 

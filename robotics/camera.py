@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
 
-from robotics.link import WorldLink
+from robotics.link import Reply, WorldLink
+from world.errors import PayloadError
+from world.protocol import get_float, get_int
+
+log = logging.getLogger("swarm.robot")
 
 
 @dataclass(frozen=True)
@@ -20,8 +25,28 @@ class Camera:
     def __init__(self, link: WorldLink) -> None:
         self.link = link
 
+    def want(self, at: float) -> None:
+        """Ask for a frame with the tick of the first lockstep round at or after simulated
+        time `at` (docs/protocol.md, Tick): `frame` then takes it without a round trip."""
+        self.link.frame_at = at if self.link.frame_at is None else min(at, self.link.frame_at)
+
     async def frame(self) -> Frame:
-        reply = await self.link.request(self.link.keys.sensor(self.link.robot_id, "camera"))
-        h, w, c = reply.data["shape"]
-        image = np.frombuffer(reply.raw, np.uint8).reshape(h, w, c)
-        return Frame(image, float(reply.data["t"]))
+        """This round's frame if it came with the tick, else one the world renders now."""
+        sent = self.link.tick_frame()
+        if sent is not None:
+            try:
+                return _decode(sent)
+            except PayloadError as exc:
+                log.warning("robot %d: bad frame in a tick: %s", self.link.robot_id, exc)
+        return _decode(await self.link.request(self.link.keys.sensor(self.link.robot_id, "camera")))
+
+
+def _decode(reply: Reply) -> Frame:
+    shape = reply.data.get("shape")
+    if not isinstance(shape, list) or len(shape) != 3:
+        raise PayloadError("a camera frame needs 'shape': [rows, cols, 3]")
+    h, w, c = (get_int({"n": n}, "n", lo=1, hi=4096) for n in shape)
+    if h * w * c != len(reply.raw) or c != 3:
+        raise PayloadError(f"a camera frame of shape {shape} cannot hold {len(reply.raw)} bytes")
+    t = get_float(reply.data, "t", lo=0.0, hi=1e12)
+    return Frame(np.frombuffer(reply.raw, np.uint8).reshape(h, w, c), t)

@@ -84,6 +84,10 @@ class WorldLink:
         """The reading that came with the current lockstep tick: the world run it is of, the
         reading once parsed, and the tick's raw `state` until then."""
         self._rejections = Rejections(log)
+        self._frame: tuple[str, Reply] | None = None
+        """The camera frame that came with the current lockstep tick, and its world run."""
+        self.frame_at: float | None = None
+        """When the Camera next wants a frame sent with a tick; the next ack asks for it."""
 
     # lifecycle ---------------------------------------------------------------------------------
     async def ensure_id_free(self) -> None:
@@ -197,11 +201,21 @@ class WorldLink:
             self._scope.reset(token)
 
     # this round's reading ---------------------------------------------------------------------
-    def on_tick(self, instance: str, state: Any) -> None:
-        """The Timer hands over each tick's raw `state` (None: the tick brought none, which
-        ends the last one).  It is parsed when a device first reads it: a robot whose
-        behaviours do not sense in a round does not pay for it."""
+    def on_tick(self, instance: str, state: Any, frame: Reply | None = None) -> None:
+        """The Timer hands over each tick's raw `state` and camera frame (None: the tick
+        brought none, which ends the last one).  The state is parsed when a device first
+        reads it: a robot whose behaviours do not sense in a round does not pay for it."""
         self._sensed = None if state is None else (instance, None, state)
+        self._frame = None if frame is None else (instance, frame)
+
+    def tick_frame(self) -> Reply | None:
+        """The camera frame of this lockstep round, or None when the Camera must query.
+
+        Raises WorldUnavailable as a request would."""
+        self._check_available()
+        if self._frame is None or self._frame[0] != self.instance:
+            return None
+        return self._frame[1]
 
     def sensed(self) -> Sensed | None:
         """The reading of this lockstep round, or None when a device must query the world.

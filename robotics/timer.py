@@ -27,7 +27,7 @@ from typing import Any
 
 import zenoh
 
-from robotics.link import WorldLink
+from robotics.link import Reply, WorldLink
 from world.errors import PayloadError
 from world.guard import Rejections
 from world.net import to_loop
@@ -45,6 +45,16 @@ simulated second, however many robots and tasks there are."""
 _SPINNING: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, int] = weakref.WeakKeyDictionary()
 """Per event loop, how many Timers are in `_settle`'s spin right now: bookkeeping of the
 loop, shared by every robot on it, not state of any robot."""
+
+
+def _frame_of(msg: dict[str, Any], sample: zenoh.Sample) -> Reply | None:
+    """The camera frame a tick carries: its `frame` header and the raw image attached."""
+    meta = msg.get("frame")
+    if meta is None:
+        return None
+    if not isinstance(meta, dict) or sample.attachment is None:
+        raise PayloadError("a tick's 'frame' needs a JSON object and the image attached")
+    return Reply(meta, sample.attachment.to_bytes())
 
 
 def _ready_callbacks(loop: asyncio.AbstractEventLoop) -> int:
@@ -197,6 +207,7 @@ class Timer:
             dt = get_float(msg, "dt", lo=1e-4, hi=1.0, default=0.01)
             paused = bool(msg.get("paused", False))
             instance = get_str(msg, "instance", max_len=64)
+            frame = _frame_of(msg, sample) if mode == "lockstep" else None
         except (PayloadError, json.JSONDecodeError) as exc:
             self._rejections.reject("clock", str(exc))
             return
@@ -210,7 +221,7 @@ class Timer:
         self.dt = dt
         self._wall_at_tick = time.monotonic()
         self._clock_instance = instance
-        self.link.on_tick(instance, msg.get("state") if mode == "lockstep" else None)
+        self.link.on_tick(instance, msg.get("state") if mode == "lockstep" else None, frame)
         self.started.set()
         self._clocked.set()
         self._wake_due()
@@ -234,10 +245,10 @@ class Timer:
             if not self._clock_is_current() or (self.seq, self.link.instance) == self._acked:
                 continue
             self._acked = (self.seq, self.link.instance)
-            self.session.put(
-                self.link.keys.ack(self.link.robot_id),
-                dumps({"secret": self.link.secret, "seq": self.seq, "next_t": self.next_needed()}),
-            )
+            ack = {"secret": self.link.secret, "seq": self.seq, "next_t": self.next_needed()}
+            if self.link.frame_at is not None:
+                ack["frame_at"], self.link.frame_at = self.link.frame_at, None
+            self.session.put(self.link.keys.ack(self.link.robot_id), dumps(ack))
 
     async def _settle(self, loop: asyncio.AbstractEventLoop) -> None:
         """Until nothing of this robot can run: no request in flight, and nothing ready on

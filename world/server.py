@@ -108,6 +108,9 @@ class WorldServer:
         self._rebase = True
         self._declared: list[Any] = []
         self._frames: dict[int, deque[tuple[float, np.ndarray]]] = {}
+        self._frame_at: dict[int, float] = {}
+        """Per robot, when its ack asked for a camera frame with a tick (docs/protocol.md,
+        Tick): it is rendered at the first round at or after that time."""
         self._camera_view_rate = TokenBucket(CAMERA_VIEW_RATE, CAMERA_VIEW_RATE)
         self.taps: list[Tap] = []
 
@@ -375,10 +378,20 @@ class WorldServer:
             for rid, rec in self.sim.robots.items():
                 if rec.status != ALIVE and rid not in self.live_tokens:
                     continue  # an inert body with a live token ticks: its robot revives it
-                tick = encoded
+                tick, frame = encoded, None
                 if lockstep and rid in self._expected:
-                    tick = b"".join((head, b',"state":', dumps(self._sensed_state(rid)), b"}"))
-                self.session.put(self.keys.tick(rid), tick, encoding=JSON)
+                    extra = [b',"state":', dumps(self._sensed_state(rid))]
+                    if self._frame_at.get(rid, math.inf) <= self.sim.t + 1e-9:
+                        del self._frame_at[rid]
+                        frame = self._take_frame(rid)
+                        extra += [b',"frame":', dumps(self._frame_meta(frame))]
+                    tick = b"".join((head, *extra, b"}"))
+                self.session.put(
+                    self.keys.tick(rid),
+                    tick,
+                    encoding=JSON,
+                    attachment=None if frame is None else frame.tobytes(),
+                )
         except zenoh.ZError as exc:  # the session is closing: the world is stopping
             log.debug("ticks not sent: %s", exc)
 
@@ -591,10 +604,8 @@ class WorldServer:
         self._authorise(rid, self._payload(query))
         t = self.sim.t
         if name == "camera":
-            frame = self.sim.camera_frame(rid)
-            self._frames.setdefault(rid, deque(maxlen=CAMERA_VIEW_FRAMES)).append((t, frame))
-            meta = {"t": t, "shape": list(frame.shape), "dtype": "uint8", "format": "rgb"}
-            return frame.tobytes(), dumps(meta)
+            frame = self._take_frame(rid)
+            return frame.tobytes(), dumps(self._frame_meta(frame))
         if name == "psd":
             front, left, right = self.sim.psd(rid)
             return {"t": t, "front": front, "left": left, "right": right}
@@ -606,6 +617,15 @@ class WorldServer:
         if name == "compass":
             return {"t": t, "heading": self.sim.compass(rid)}
         return self._sensed_state(rid)
+
+    def _take_frame(self, rid: int) -> np.ndarray:
+        """Render robot `rid`'s camera now, and keep the frame for `observe/camera`."""
+        frame = self.sim.camera_frame(rid)
+        self._frames.setdefault(rid, deque(maxlen=CAMERA_VIEW_FRAMES)).append((self.sim.t, frame))
+        return frame
+
+    def _frame_meta(self, frame: np.ndarray) -> dict[str, Any]:
+        return {"t": self.sim.t, "shape": list(frame.shape), "dtype": "uint8", "format": "rgb"}
 
     def _sensed_state(self, rid: int) -> dict[str, Any]:
         """Sensor `state`: the drive state, the PSDs and the compass in one reading."""
@@ -640,9 +660,13 @@ class WorldServer:
             seq = protocol.get_int(msg, "seq", lo=0, hi=2**62)
             nxt = msg.get("next_t")
             next_t = None if nxt is None else get_float(msg, "next_t", lo=0.0, hi=1e12)
+            frame = msg.get("frame_at")
+            frame_at = None if frame is None else get_float(msg, "frame_at", lo=0.0, hi=1e12)
         except (PayloadError, AuthError, UnknownRobotError) as exc:
             self.rejections.reject("ack", str(exc))
             return
+        if frame_at is not None:
+            self._frame_at[rid] = min(frame_at, self._frame_at.get(rid, math.inf))
         if rid in self.stragglers:
             self.stragglers.discard(rid)
             self.event("straggler_rejoined", rid, {"seq": seq})

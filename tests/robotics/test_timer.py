@@ -146,7 +146,8 @@ def fake_timer(registered: bool = True) -> tuple[Timer, FakeSession, SimpleNames
         registered=asyncio.Event(),
         in_flight=0,
         idle=asyncio.Event(),
-        on_tick=lambda instance, sensed: None,
+        on_tick=lambda instance, state, frame: None,
+        frame_at=None,
     )
     link.idle.set()
     if registered:
