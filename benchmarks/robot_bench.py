@@ -41,6 +41,7 @@ from robotics.ctl import admin_patiently  # noqa: E402
 from robotics.launcher import Launcher  # noqa: E402
 from world import net  # noqa: E402
 from world.protocol import Keys, dumps  # noqa: E402
+from world.security import robot_user  # noqa: E402
 
 REGISTER_TIMEOUT_S = 300.0
 MEASURE_TIMEOUT_S = 1800.0
@@ -84,8 +85,10 @@ def cpu_s(pid: int) -> float:
 class Swarm:
     """One world process, its robots, and a Zenoh session of this benchmark to watch them."""
 
-    def __init__(self, world_args: list[str]) -> None:
-        self.launcher = Launcher(world_name=f"bench{os.getpid()}x{time.monotonic_ns() % 10**6}")
+    def __init__(self, world_args: list[str], secure: bool = True) -> None:
+        self.launcher = Launcher(
+            world_name=f"bench{os.getpid()}x{time.monotonic_ns() % 10**6}", secure=secure
+        )
         self.launcher.echo = False
         self.keys = Keys(self.launcher.world_name)
         self.world_args = world_args
@@ -93,12 +96,13 @@ class Swarm:
 
     async def __aenter__(self) -> Swarm:
         await self.launcher.start_world(["--log-level", "WARNING", *self.world_args])
-        opts = net.NetOptions(connect=(self.launcher.endpoint,))
+        opts = self.launcher.net_options("operator")
         deadline = time.monotonic() + 30.0
         while True:
             try:
                 self.session = await asyncio.to_thread(net.open_session, opts)
-                if list(self.session.info.peers_zid()):
+                info = self.session.info
+                if list(info.peers_zid()) or list(info.routers_zid()):
                     break
                 self.session.close()
             except zenoh.ZError:
@@ -128,8 +132,7 @@ class Swarm:
 
     async def admin(self, op: str) -> dict[str, Any]:
         assert self.session is not None
-        fields = {"token": self.launcher.admin_token}
-        return await admin_patiently(self.session, self.keys, op, fields, 60.0)
+        return await admin_patiently(self.session, self.keys, op, {}, 60.0)
 
     async def wait_alive(self, ids: set[int], timeout: float = REGISTER_TIMEOUT_S) -> None:
         deadline = time.monotonic() + timeout
@@ -166,8 +169,7 @@ async def first_psd(world_args: list[str], runs: int) -> list[float]:
                 str(rid),
                 "--world",
                 swarm.keys.world,
-                "--connect",
-                swarm.launcher.endpoint,
+                *swarm.launcher.net_flags(robot_user(rid)),
                 stdout=asyncio.subprocess.PIPE,
                 stderr=asyncio.subprocess.DEVNULL,
                 env={**os.environ, "PYTHONPATH": str(REPO)},

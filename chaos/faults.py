@@ -316,7 +316,7 @@ class RadioLoss(Fault):
         marks = {r: launcher.mark(robot_name(r)) for r in targets}
         needle = f"radio loss now {loss:.3f}"
         for rid in targets:
-            msg = {"op": "radio_loss", "loss": loss, "token": launcher.admin_token}
+            msg = {"op": "radio_loss", "loss": loss}
             ctx.observer.session.put(ctx.swarm.keys.ctl(rid), dumps(msg))
         self.settled.set()
 

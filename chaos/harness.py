@@ -28,7 +28,7 @@ from chaos.schedule import FaultSpec
 from chaos.swarm import WORLD, ChaosLauncher, Swarm
 from robotics.ctl import admin_patiently
 from robotics.runtime import connect
-from world.net import NetOptions
+from world.security import OPERATOR
 
 log = logging.getLogger("swarm.chaos")
 START_TIMEOUT_S = 60.0
@@ -125,8 +125,9 @@ async def run(cfg: ChaosConfig) -> dict[str, Any]:
 async def _run(cfg: ChaosConfig, tmp: Path, topology: Topology | None) -> dict[str, Any]:
     launcher = ChaosLauncher(world_name=f"chaos-{uuid.uuid4().hex[:8]}", echo=not cfg.quiet)
     world_args, scenario_args = _world_args(cfg)
-    swarm = Swarm(launcher, world_args, scenario_args, _robot_args(cfg), tmp / "checkpoint.json")
-    swarm.topology = topology
+    swarm = Swarm(
+        launcher, world_args, scenario_args, _robot_args(cfg), tmp / "checkpoint.json", topology
+    )
     invariants = Invariants(lambda: swarm.dead)
     started_wall = time.monotonic()
     session: zenoh.Session | None = None
@@ -136,9 +137,7 @@ async def _run(cfg: ChaosConfig, tmp: Path, topology: Topology | None) -> dict[s
     try:
         await swarm.start_router()
         await swarm.router_listening(START_TIMEOUT_S)
-        session = await connect(
-            NetOptions(connect=(swarm.router_endpoint,), mode="client"), START_TIMEOUT_S
-        )
+        session = await connect(launcher.net_options(OPERATOR), START_TIMEOUT_S)
         observer = Observer(session, swarm.keys, invariants.feed, invariants.world_restarted)
         observer.declare()
         await swarm.start_world()
@@ -275,11 +274,10 @@ async def _at_rest(ctx: Context, timeout: float) -> None:
 async def _go_on(ctx: Context, hold_at: float | None) -> None:
     """Let the (paused) world's clock go on, to be held again at `hold_at` if given."""
     swarm, session = ctx.swarm, ctx.observer.session
-    token = {"token": swarm.launcher.admin_token}
     try:
         if hold_at is not None:
-            await admin_patiently(session, swarm.keys, "pause_at", {**token, "t": hold_at}, 60.0)
-        await admin_patiently(session, swarm.keys, "resume", token, 60.0)
+            await admin_patiently(session, swarm.keys, "pause_at", {"t": hold_at}, 60.0)
+        await admin_patiently(session, swarm.keys, "resume", {}, 60.0)
     except RuntimeError as exc:
         raise ChaosError(str(exc)) from exc
 

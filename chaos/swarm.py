@@ -21,6 +21,7 @@ from chaos.errors import ChaosError
 from chaos.netns import Topology
 from robotics.launcher import Launcher, free_port
 from world.protocol import Keys
+from world.security import robot_user
 
 ROUTER, WORLD = "router", "world"
 LOG_TAIL = 40
@@ -93,10 +94,20 @@ class Swarm:
     def keys(self) -> Keys:
         return Keys(self.launcher.world_name)
 
+    def __post_init__(self) -> None:
+        # The launcher issues its credentials for the router's address.
+        self.launcher.port = self.router_port
+        self.launcher.host = self.topology.hub_ip if self.topology else "127.0.0.1"
+
     @property
     def router_endpoint(self) -> str:
-        host = self.topology.hub_ip if self.topology else "127.0.0.1"
-        return f"tcp/{host}:{self.router_port}"
+        return self.launcher.endpoint
+
+    def net_flags(self, user: str) -> list[str]:
+        """How a child joins as `user`: with its credentials, or as a plain client."""
+        if self.launcher.secure:
+            return self.launcher.net_flags(user)
+        return ["--connect", self.router_endpoint, "--mode", "client"]
 
     @property
     def observer_listen(self) -> str:
@@ -109,13 +120,21 @@ class Swarm:
         await self.launcher.spawn(
             ROUTER,
             "world.router",
-            ["--listen", self.router_endpoint, "--log-level", "WARNING"],
+            [
+                *(
+                    self.net_flags(ROUTER)
+                    if self.launcher.secure
+                    else ["--listen", self.router_endpoint]
+                ),
+                "--log-level",
+                "WARNING",
+            ],
             self._hub(),
         )
 
     async def router_listening(self, timeout: float) -> None:
         """Until the router accepts TCP connections (ChaosError after `timeout`)."""
-        host, port = self.router_endpoint.removeprefix("tcp/").rsplit(":", 1)
+        host, port = self.router_endpoint.split("/", 1)[1].rsplit(":", 1)
         deadline = time.monotonic() + timeout
         while True:
             try:
@@ -134,12 +153,12 @@ class Swarm:
         args = [
             "--world",
             self.launcher.world_name,
-            "--connect",
-            self.router_endpoint,
-            "--listen",
-            f"tcp/{hub}:0",
-            "--admin-token",
-            self.launcher.admin_token,
+            # A secure world is the router's client and listens on nothing.
+            *(
+                self.net_flags(WORLD)
+                if self.launcher.secure
+                else ["--connect", self.router_endpoint, "--listen", f"tcp/{hub}:0"]
+            ),
             "--checkpoint",
             str(self.checkpoint),
             *self.world_args,
@@ -157,10 +176,7 @@ class Swarm:
             str(rid),
             "--world",
             self.launcher.world_name,
-            "--connect",
-            self.router_endpoint,
-            "--mode",
-            "client",
+            *self.net_flags(robot_user(rid)),
             *self.robot_args,
         ]
         await self.launcher.spawn(robot_name(rid), "clustering.main", args, prefix)

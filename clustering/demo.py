@@ -147,8 +147,6 @@ async def run(args: argparse.Namespace) -> int:
         args.clock,
         "--speed",
         str(args.speed),
-        "--admin-token",
-        launcher.admin_token,
         "--log-level",
         "WARNING",
         # Generous: skipping a robot that was merely slow on a loaded machine would make a
@@ -178,14 +176,13 @@ async def run(args: argparse.Namespace) -> int:
                 [
                     "--world",
                     keys.world,
-                    "--connect",
-                    launcher.endpoint,
+                    *launcher.net_flags("operator"),
                     "--port",
                     str(args.view_port),
                 ],
             )
             sys.stderr.write(f"swarm-demo: viewer at http://127.0.0.1:{args.view_port}/\n")
-        session = net.open_session(net.NetOptions(connect=(launcher.endpoint,)))
+        session = launcher.open_session("operator")
         sub = session.declare_subscriber(
             keys.metrics,
             net.to_loop(loop, lambda s: progress.update(json.loads(s.payload.to_bytes()))),
@@ -205,9 +202,7 @@ async def run(args: argparse.Namespace) -> int:
             starting.cancel()
             return 130
         starting.result()
-        await admin_patiently(
-            session, keys, "resume", {"token": launcher.admin_token}, REGISTER_WAIT_S
-        )
+        await admin_patiently(session, keys, "resume", {}, REGISTER_WAIT_S)
         while not stop.is_set():
             progress.changed.clear()
             try:
@@ -221,16 +216,14 @@ async def run(args: argparse.Namespace) -> int:
             m = progress.metrics
             _print_progress(m, progress, args)
             if args.snapshot and m["t"] >= next_snap:
-                await _snapshot(
-                    session, keys, launcher.admin_token, _numbered(args.snapshot, m["t"])
-                )
+                await _snapshot(session, keys, _numbered(args.snapshot, m["t"]))
                 next_snap += args.snapshot_every
             if m.get("single_cluster") or m["t"] >= args.timeout_sim:
                 break
         sys.stderr.write("\n")
         m = progress.metrics
         if args.snapshot and session is not None:
-            await _snapshot(session, keys, launcher.admin_token, args.snapshot)
+            await _snapshot(session, keys, args.snapshot)
         sub.undeclare()
         truth_sub.undeclare()
         radio_sub.undeclare()
@@ -371,11 +364,11 @@ async def _until_registered(
     raise RuntimeError(f"robot {robot_id} did not register within {REGISTER_WAIT_S:.0f} s")
 
 
-async def _snapshot(session: zenoh.Session, keys: Keys, token: str, path: str) -> None:
+async def _snapshot(session: zenoh.Session, keys: Keys, path: str) -> None:
     replies = await net.query(
         session,
         keys.admin("snapshot"),
-        dumps({"token": token, "path": str(Path(path).resolve())}),
+        dumps({"path": str(Path(path).resolve())}),
         timeout=5.0,
     )
     if not replies or replies[0].ok is None:

@@ -10,10 +10,8 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import hmac
 import logging
 import math
-import os
 import sys
 from collections.abc import Awaitable, Callable
 
@@ -34,7 +32,6 @@ from world.errors import PayloadError
 from world.protocol import MAX_ROBOT_ID, get_float, get_str, loads
 
 log = logging.getLogger("swarm.robot")
-ADMIN_TOKEN_ENV = "SWARM_ADMIN_TOKEN"
 EXIT_USAGE, EXIT_ZENOH, EXIT_REFUSED = 2, 3, 4
 
 
@@ -119,11 +116,6 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=0, help="seed of this robot's random choices and radio loss"
     )
     p.add_argument(
-        "--ctl-token",
-        default=None,
-        help=f"token that swarm-ctl must present to shut this robot down (default: ${ADMIN_TOKEN_ENV})",
-    )
-    p.add_argument(
         "--connect-timeout",
         type=non_negative,
         default=CONNECT_TIMEOUT_S,
@@ -144,7 +136,6 @@ def build_parser() -> argparse.ArgumentParser:
 def program(
     strategy: str,
     autostart: bool,
-    ctl_token: str | None,
     seed: int = 0,
     start_offset: tuple[float, float] | None = None,
 ) -> Callable[[Devices], Awaitable[None]]:
@@ -164,7 +155,7 @@ def program(
             devices.keys.ctl(devices.robot_id),
             net.to_loop(
                 asyncio.get_running_loop(),
-                lambda s: _on_ctl(s, ctl_token, shutdown, devices.radio),
+                lambda s: _on_ctl(s, shutdown, devices.radio),
             ),
         )
         if autostart:
@@ -185,16 +176,13 @@ def program(
     return run
 
 
-def _on_ctl(sample: zenoh.Sample, token: str | None, shutdown: asyncio.Event, radio: Radio) -> None:
-    """`shutdown`, or `radio_loss` (a chaos harness' burst of interference); both need the token."""
+def _on_ctl(sample: zenoh.Sample, shutdown: asyncio.Event, radio: Radio) -> None:
+    """`shutdown`, or `radio_loss` (a chaos harness' burst of interference).  Only the
+    operator may put this robot's `ctl` key (the router's access policy)."""
     try:
         msg = loads(sample.payload.to_bytes(), 1024)
-        given = get_str(msg, "token", max_len=256).encode("utf-8", "surrogatepass")
-        expected = (token or "").encode("utf-8", "surrogatepass")
         op = get_str(msg, "op", choices=("shutdown", "radio_loss"))
-        if not (token and hmac.compare_digest(given, expected)):
-            log.warning("ignored a control message without the right token")
-        elif op == "shutdown":
+        if op == "shutdown":
             shutdown.set()
         else:
             radio.set_loss(get_float(msg, "loss", lo=0.0, hi=1.0))
@@ -228,9 +216,8 @@ def main(argv: list[str] | None = None) -> int:
         connect_timeout_s=args.connect_timeout,
         auto_id=AutoId() if args.id is None else None,
     )
-    token = args.ctl_token or os.environ.get(ADMIN_TOKEN_ENV)
     try:
-        prog = program(args.strategy, args.autostart, token, args.seed, args.start_offset)
+        prog = program(args.strategy, args.autostart, args.seed, args.start_offset)
         asyncio.run(run_with_auto_id(opts, lambda o: run_robot(o, prog)))
     except Exception as exc:
         leaf = _first_leaf(exc)

@@ -4,6 +4,10 @@ Every process connects to the router (`swarm-router`), and robots are its Zenoh 
 the radio between robots goes on while the world is down (DESIGN rule 2), and N robots
 cost N links rather than a mesh of peers (docs/decisions.md, "Robots are Zenoh clients").
 
+A launch is secure unless asked otherwise: it issues a fresh deployment (`swarm-keys`:
+TLS, one password per process, the router's access policy) into a private temporary
+directory, starts every child with its own credentials, and deletes them at shutdown.
+
 Children are started with `asyncio.create_subprocess_exec` (fork and exec at once: no
 child ever runs Python code inherited from a process holding a Zenoh session).  Their
 output is streamed with a name prefix.  On exit, Ctrl-C or SIGTERM every child gets
@@ -18,14 +22,20 @@ import asyncio
 import contextlib
 import logging
 import os
-import secrets
+import shutil
 import signal
 import socket
 import sys
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
+
+import zenoh
 
 from robotics.runtime import PARENT_ENV
+from world import net
+from world.security import Deployment, robot_user
 
 log = logging.getLogger("swarm.launch")
 GRACE_S = 5.0
@@ -51,20 +61,53 @@ class Launcher:
     """One local swarm: a router on `port`, a world and robots connected to it."""
 
     port: int = field(default_factory=free_port)
-    """The router's port on loopback: the one endpoint every process connects to."""
+    """The router's port: the one endpoint every process connects to."""
+    host: str = "127.0.0.1"
+    """The router's address (a network namespace's, for a multi-host run)."""
     world_name: str = "default"
-    admin_token: str = field(default_factory=lambda: secrets.token_hex(8))
     echo: bool = True
+    secure: bool = True
+    robot_ids: Sequence[int] = range(0, 65)
+    """The robot ids a secure launch issues credentials for."""
     children: dict[str, Child] = field(default_factory=dict)
+    deployment: Deployment | None = None
 
     @property
     def endpoint(self) -> str:
-        return f"tcp/127.0.0.1:{self.port}"
+        return f"{'tls' if self.secure else 'tcp'}/{self.host}:{self.port}"
+
+    def prepare(self) -> None:
+        """Issue this launch's credentials (once; `start_router` does it if needed)."""
+        if self.secure and self.deployment is None:
+            root = Path(tempfile.mkdtemp(prefix="swarm-keys-")) / "deployment"
+            self.deployment = Deployment.init(
+                root, self.robot_ids, hosts=[self.host], listen=self.endpoint, connect=self.endpoint
+            )
+
+    def _config(self, user: str) -> Path:
+        self.prepare()
+        assert self.deployment is not None
+        return self.deployment.config(user)
+
+    def net_flags(self, user: str) -> list[str]:
+        """The command-line flags that connect a child as `user` (`world`, `operator`,
+        `observer` or `robot-<id>`)."""
+        if not self.secure:
+            return ["--connect", self.endpoint]
+        return ["--zenoh-config", str(self._config(user))]
+
+    def net_options(self, user: str) -> net.NetOptions:
+        """How a session in this process joins the launch as `user`."""
+        if not self.secure:
+            return net.NetOptions(connect=(self.endpoint,))
+        return net.NetOptions(config_file=str(self._config(user)), mode=None)
+
+    def open_session(self, user: str = "operator") -> zenoh.Session:
+        return net.open_session(self.net_options(user))
 
     def _env(self) -> dict[str, str]:
         env = dict(os.environ)
         env[PARENT_ENV] = str(os.getpid())
-        env["SWARM_ADMIN_TOKEN"] = self.admin_token
         env.setdefault("PYTHONUNBUFFERED", "1")
         return env
 
@@ -91,13 +134,12 @@ class Launcher:
 
     async def start_router(self) -> Child:
         """The router on `endpoint`, once it accepts connections."""
-        child = await self.spawn(
-            "router", "world.router", ["--listen", self.endpoint, "--log-level", "WARNING"]
-        )
+        where = self.net_flags("router") if self.secure else ["--listen", self.endpoint]
+        child = await self.spawn("router", "world.router", [*where, "--log-level", "WARNING"])
         deadline = asyncio.get_running_loop().time() + ROUTER_UP_S
         while True:
             try:
-                _, writer = await asyncio.open_connection("127.0.0.1", self.port)
+                _, writer = await asyncio.open_connection(self.host, self.port)
             except OSError:
                 if child.process.returncode is not None:
                     raise RuntimeError("swarm-router exited at start") from None
@@ -112,16 +154,21 @@ class Launcher:
         """The world (and the router first, if it is not running yet)."""
         if "router" not in self.alive():
             await self.start_router()
-        flags = ["--world", self.world_name, "--connect", self.endpoint]
-        return await self.spawn(
-            "world", "world.cli", [*flags, "--listen", "tcp/127.0.0.1:0", *args]
-        )
+        # A secure world is a client: it listens on nothing that bypasses the router.
+        where = self.net_flags("world") if self.secure else [
+            "--connect", self.endpoint, "--listen", "tcp/127.0.0.1:0"
+        ]  # fmt: skip
+        return await self.spawn("world", "world.cli", ["--world", self.world_name, *where, *args])
 
     async def start_robot(self, robot_id: int, args: Sequence[str] = ()) -> Child:
         return await self.spawn(
             f"robot {robot_id}",
             "clustering.main",
-            ["--id", str(robot_id), "--world", self.world_name, "--connect", self.endpoint, *args],
+            [
+                *("--id", str(robot_id), "--world", self.world_name),
+                *self.net_flags(robot_user(robot_id)),
+                *args,
+            ],
         )
 
     async def _pump(self, name: str, proc: asyncio.subprocess.Process) -> None:
@@ -164,6 +211,9 @@ class Launcher:
         for child in self.children.values():
             with contextlib.suppress(asyncio.CancelledError):
                 await child.pump
+        if self.deployment is not None:
+            shutil.rmtree(self.deployment.root.parent, ignore_errors=True)
+            self.deployment = None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -179,6 +229,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=0,
         help="the router's TCP port on 127.0.0.1 (default: a free one)",
+    )
+    p.add_argument(
+        "--insecure",
+        action="store_true",
+        help="plain TCP, no credentials and no access control (default: TLS and a fresh "
+        "deployment of credentials, deleted at exit)",
     )
     p.add_argument(
         "--world-arg",
@@ -198,7 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 async def launch(args: argparse.Namespace) -> int:
-    launcher = Launcher(port=args.port or free_port())
+    launcher = Launcher(port=args.port or free_port(), secure=not args.insecure)
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -13,6 +13,7 @@ import contextlib
 import contextvars
 import json
 import logging
+import math
 import secrets
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -25,7 +26,7 @@ from robotics.sensed import DriveFields, Sensed, parse_sensed
 from world.errors import PayloadError
 from world.guard import Rejections
 from world.net import liveliness_get, query, to_loop
-from world.protocol import Keys, dumps, get_str, loads
+from world.protocol import Keys, dumps, get_float, get_str, loads
 
 log = logging.getLogger("swarm.robot")
 REQUEST_TIMEOUT_S = 3.0
@@ -56,13 +57,15 @@ class WorldLink:
     ) -> None:
         self.session, self.keys, self.robot_id = session, keys, robot_id
         self.start_pose = start_pose
-        self.secret = ""
         self.instance = ""
         """The run of the world this robot registered with (the reply's `instance`)."""
         self.claim = secrets.token_hex(16)
-        """Sent with every registration: lets the world recognise this process asking again
-        after a registration reply was lost, before it knows its secret."""
+        """Sent with every registration: lets the world tell this process asking again
+        (its reply was lost) from a second process started with the same id.  It is no
+        credential: who may register the id is the router's access policy."""
         self.mode = "unknown"
+        self.max_skip = math.inf
+        """The furthest the world's lockstep clock moves in one round (`--max-skip`)."""
         self.world_up = asyncio.Event()
         self.registered = asyncio.Event()
         self.in_flight = 0
@@ -150,11 +153,9 @@ class WorldLink:
         return False
 
     async def register(self) -> None:
-        """Get (or reclaim, with our secret) a body; retries while the world has not seen our token."""
+        """Get (or reclaim) a body; retries while the world has not seen our token."""
         msg: dict[str, Any] = {"claim": self.claim}
-        if self.secret:
-            msg["secret"] = self.secret
-        if self.start_pose is not None and not self.secret:
+        if self.start_pose is not None and not self.instance:
             msg["pose"] = list(self.start_pose)
         while True:
             await self.world_up.wait()
@@ -166,14 +167,14 @@ class WorldLink:
             if reply.ok is not None:
                 try:
                     data = loads(reply.ok.payload.to_bytes())
-                    secret = get_str(data, "secret", max_len=128)
                     mode = get_str(data, "mode", choices=("lockstep", "realtime"))
                     instance = get_str(data, "instance", max_len=64)
+                    max_skip = get_float(data, "max_skip", lo=0.0, hi=1e6, default=math.inf)
                 except PayloadError as exc:
                     log.warning("robot %d: bad registration reply: %s", self.robot_id, exc)
                     await asyncio.sleep(REGISTER_RETRY_S)
                     continue
-                self.secret, self.mode, self.instance = secret, mode, instance
+                self.mode, self.instance, self.max_skip = mode, instance, max_skip
                 self.registered.set()
                 log.info("robot %d: registered with the world (%s clock)", self.robot_id, self.mode)
                 return
@@ -254,9 +255,9 @@ class WorldLink:
             raise WorldUnavailable("the world went away during this behaviour; it starts over")
 
     async def request(self, key: str, fields: dict[str, Any] | None = None) -> Reply:
-        """An authenticated query; raises WorldUnavailable if the world is gone or silent."""
+        """A query on one of our keys; raises WorldUnavailable if the world is gone or silent."""
         self._check_available()
-        payload = dumps({"secret": self.secret, **(fields or {})})
+        payload = dumps(fields or {})
         replies = await self._raw(key, payload)
         if not replies:
             raise WorldUnavailable(f"no reply from the world on {key}")

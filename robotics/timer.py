@@ -211,7 +211,13 @@ class Timer:
         except (PayloadError, json.JSONDecodeError) as exc:
             self._rejections.reject("clock", str(exc))
             return
-        if t < self.t - 1e-9 and mode == self.mode:
+        if instance == self._clock_instance and mode == self.mode:
+            if not self._plausible(t - self.t, mode, dt):
+                self._rejections.reject(
+                    "clock", f"a tick moving the clock {t - self.t:+.3f} s from {self.t:.3f} s"
+                )
+                return
+        elif t < self.t - 1e-9 and mode == self.mode:
             log.info(
                 "robot %d: the world's clock went back to %.2f s (restarted world)",
                 self.link.robot_id,
@@ -227,6 +233,14 @@ class Timer:
         self._wake_due()
         if mode == "lockstep":
             self._tick.set()
+
+    def _plausible(self, step: float, mode: str, dt: float) -> bool:
+        """Within one run of the world its clock never goes back, and in lockstep it moves
+        at most `max_skip` (and a step) per round: a tick that breaks this is forged or
+        corrupt, and taking it would freeze or scramble this robot's time."""
+        if step < -1e-9:
+            return False
+        return mode != "lockstep" or step <= max(self.link.max_skip, dt) + 2 * dt + 1e-6
 
     async def run_lockstep(self) -> None:
         """Task: ack every lockstep tick once the robot is quiescent (see module docstring)."""
@@ -245,7 +259,7 @@ class Timer:
             if not self._clock_is_current() or (self.seq, self.link.instance) == self._acked:
                 continue
             self._acked = (self.seq, self.link.instance)
-            ack = {"secret": self.link.secret, "seq": self.seq, "next_t": self.next_needed()}
+            ack = {"seq": self.seq, "next_t": self.next_needed()}
             if self.link.frame_at is not None:
                 ack["frame_at"], self.link.frame_at = self.link.frame_at, None
             self.session.put(self.link.keys.ack(self.link.robot_id), dumps(ack))

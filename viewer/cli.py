@@ -21,7 +21,6 @@ from world import net
 from world.protocol import Keys
 
 log = logging.getLogger("swarm.view")
-ADMIN_TOKEN_ENV = "SWARM_ADMIN_TOKEN"
 PARENT_ENV = "SWARM_PARENT_PID"
 DEFAULT_PORT = 8080
 
@@ -38,9 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--port", type=int, default=DEFAULT_PORT, help=f"HTTP port (default {DEFAULT_PORT})"
     )
     p.add_argument(
-        "--admin-token",
-        default=None,
-        help=f"world admin token for pause, resume and speed (default: ${ADMIN_TOKEN_ENV})",
+        "--read-only",
+        action="store_true",
+        help="offer no world controls or key presses (for observer credentials: the "
+        "router only lets the operator's pause, resume, speed and keys through)",
     )
     p.add_argument(
         "--replay", metavar="FILE.mcap", help="replay a recording (swarm-world --record)"
@@ -77,9 +77,8 @@ async def _watch_parent(parent: int, stop: asyncio.Event) -> None:
 
 
 async def run_live(args: argparse.Namespace) -> int:
-    token = args.admin_token or os.environ.get(ADMIN_TOKEN_ENV)
     session = net.open_session(net.options_from_args(args))
-    feed = LiveFeed(session, Keys(args.world), LiveState(), token)
+    feed = LiveFeed(session, Keys(args.world), LiveState(), admin=not args.read_only)
     try:
         feed.declare()
         await serve(LiveSource(feed), args.host, args.port, feed)

@@ -40,10 +40,11 @@ class LiveFeed:
     """Feeds a `LiveState` from one world and acts on it for the page."""
 
     def __init__(
-        self, session: zenoh.Session, keys: Keys, state: LiveState, admin_token: str | None
+        self, session: zenoh.Session, keys: Keys, state: LiveState, *, admin: bool = True
     ) -> None:
         self.session, self.keys, self.state = session, keys, state
-        self.admin_token = admin_token or None
+        self.controls = admin
+        """Whether the page offers world controls (the router decides what gets through)."""
         self.viewers = 0
         """Pages connected now; camera frames are fetched only while someone watches."""
         self._declared: list[Any] = []
@@ -91,12 +92,14 @@ class LiveFeed:
     # actions ---------------------------------------------------------------------------------
     def press(self, robot_id: int, key: int) -> None:
         """Press an EyeBot key of one robot, exactly as `swarm-ctl key K --id N` does."""
+        if not self.controls:
+            raise AdminError("this viewer is read-only (--read-only)")
         self.session.put(self.keys.key(robot_id), dumps({"key": key}))
 
     async def admin(self, op: str, **fields: Any) -> dict[str, Any]:
-        if op != "status" and not self.admin_token:
-            raise AdminError("this viewer has no admin token (--admin-token, $SWARM_ADMIN_TOKEN)")
-        payload = dumps({"token": self.admin_token, **fields} if op != "status" else fields)
+        if op != "status" and not self.controls:
+            raise AdminError("this viewer is read-only (--read-only)")
+        payload = dumps(fields)
         replies = await query(self.session, self.keys.admin(op), payload, ADMIN_TIMEOUT_S)
         if not replies:
             raise AdminError("the world does not answer")

@@ -119,7 +119,7 @@ async def _take(args: argparse.Namespace) -> int:
         await launcher.spawn(
             "viewer",
             "viewer.cli",
-            ["--world=screenshot", f"--connect={launcher.endpoint}", f"--port={view_port}"],
+            ["--world=screenshot", *launcher.net_flags("operator"), f"--port={view_port}"],
         )
         url = f"http://127.0.0.1:{view_port}/"
         await asyncio.to_thread(_capture, url, args.out, args.sim)

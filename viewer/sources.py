@@ -59,7 +59,7 @@ class LiveSource(Source):
             "type": "hello",
             "mode": "live",
             "world": self.feed.keys.world,
-            "admin": self.feed.admin_token is not None,
+            "admin": self.feed.controls,
         }
 
     def open_view(self) -> View:
@@ -97,7 +97,10 @@ class LiveView(View):
     async def command(self, cmd: Command) -> dict[str, Any]:
         if cmd.op == "key":
             assert cmd.robot_id is not None and cmd.key is not None
-            self.feed.press(cmd.robot_id, cmd.key)
+            try:
+                self.feed.press(cmd.robot_id, cmd.key)
+            except AdminError as exc:
+                return reply("key", False, str(exc))
             return reply("key", True, f"KEY{cmd.key} pressed on robot {cmd.robot_id}")
         if cmd.op == "seek":
             return reply("seek", False, "seek is for replays")

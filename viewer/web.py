@@ -4,7 +4,7 @@
 data (JSON text messages, see viewer/static/app.js for their shapes) and `/healthz` the
 hello message as JSON.  A WebSocket is refused when its Origin is another site's, so a
 web page elsewhere cannot drive the robots or the world through a viewer it knows the
-port of (the viewer holds the admin token).  Incoming messages are bounded in size and
+port of (the viewer acts with its own Zenoh credentials).  Incoming messages are bounded in size and
 rate and validated (viewer/commands.py); bad ones get an error reply and are counted.
 """
 

@@ -1,7 +1,7 @@
 """Checkpoints: the whole world in one JSON file, written atomically.
 
 A checkpoint holds the scenario, the clock, every cube and every robot body with its
-dead-reckoning state and secret, so `swarm-world --resume FILE` continues where the
+dead-reckoning state, so `swarm-world --resume FILE` continues where the
 world stopped and robots reclaim their bodies.  The file is written to a temporary
 name, flushed to disk and renamed, so a crash mid-write leaves the previous file.
 """
@@ -29,7 +29,6 @@ def to_dict(sim: Simulation) -> dict[str, Any]:
         robots.append(
             {
                 "id": rid,
-                "secret": rec.secret,
                 "status": rec.status,
                 "deaths": rec.deaths,
                 "pose": [body.position.x, body.position.y, body.angle],
@@ -63,7 +62,7 @@ def from_dict(data: dict[str, Any]) -> Simulation:
         sim.reset_cubes(cubes)
         for r in data["robots"]:
             rid = int(r["id"])
-            rec = sim.spawn(rid, Pose(*map(float, r["pose"])), secret=str(r["secret"]))
+            rec = sim.spawn(rid, Pose(*map(float, r["pose"])))
             sim.set_odometry(rid, *map(float, r["odometry"]))
             # Nobody drives a resumed body until its process registers again.
             sim.make_inert(rid)

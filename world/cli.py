@@ -6,7 +6,6 @@ import argparse
 import asyncio
 import logging
 import os
-import secrets
 import signal
 import sys
 
@@ -18,7 +17,6 @@ from world.protocol import Keys
 from world.server import WorldConfig, WorldServer
 from world.sim import Simulation
 
-ADMIN_TOKEN_ENV = "SWARM_ADMIN_TOKEN"
 PARENT_ENV = "SWARM_PARENT_PID"
 """Set by swarm-launch: the world stops when its launcher is gone, even after a kill -9."""
 
@@ -114,11 +112,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="ground truth and metrics per simulated second (default 5)",
     )
     o.add_argument(
-        "--admin-token",
-        default=None,
-        help=f"credential for admin operations (default: ${ADMIN_TOKEN_ENV}, else random and logged)",
-    )
-    o.add_argument(
         "--checkpoint", metavar="FILE", help="checkpoint file (admin checkpoint, periodic, at exit)"
     )
     o.add_argument(
@@ -182,14 +175,13 @@ def main(argv: list[str] | None = None) -> int:
     except WorldError as exc:
         print(f"swarm-world: {exc}", file=sys.stderr)
         return 2
-    token = args.admin_token or os.environ.get(ADMIN_TOKEN_ENV)
-    if not token:
-        token = secrets.token_hex(8)
-        logging.getLogger("swarm.world").info(
-            "admin token (set %s to choose one): %s", ADMIN_TOKEN_ENV, token
+    opts = net.options_from_args(args)
+    if not net.authenticated(opts):
+        logging.getLogger("swarm.world").warning(
+            "no credentials (--zenoh-config from swarm-keys): any process that reaches this "
+            "network can drive the robots, forge the clock and call admin operations"
         )
     config = WorldConfig(
-        admin_token=token,
         mode=args.clock,
         speed=args.speed,
         straggler_timeout=args.straggler_timeout,
@@ -204,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         start_paused=args.paused,
     )
     try:
-        session = net.open_session(net.options_from_args(args))
+        session = net.open_session(opts)
     except Exception as exc:
         print(f"swarm-world: cannot open the Zenoh session: {exc}", file=sys.stderr)
         return 3

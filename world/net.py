@@ -112,6 +112,15 @@ def make_config(opts: NetOptions) -> zenoh.Config:
     return conf
 
 
+def authenticated(opts: NetOptions) -> bool:
+    """Whether the session logs in (a `swarm-keys` config): then the router's access
+    policy, not the payloads, decides what it may do (docs/protocol.md, "Security")."""
+    if not opts.config_file or not Path(opts.config_file).is_file():
+        return False
+    user = zenoh.Config.from_file(opts.config_file).get_json("transport/auth/usrpwd/user")
+    return json.loads(user) is not None
+
+
 def has_subscribers(publisher: zenoh.Publisher) -> bool:
     """Whether anyone subscribes to what `publisher` puts (so its message is worth making).
 

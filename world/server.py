@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import hmac
 import logging
 import math
 import secrets
@@ -52,7 +51,6 @@ Tap = Callable[[str, dict[str, Any]], None]
 class WorldConfig:
     """Run-time settings of one world server (flags of `swarm-world`)."""
 
-    admin_token: str
     mode: str = "lockstep"
     speed: float = 1.0
     straggler_timeout: float = 2.0
@@ -360,6 +358,7 @@ class WorldServer:
             "seq": self.seq,
             "dt": self.sim.dt,
             "mode": self.config.mode,
+            "max_skip": self.config.max_skip,
             "speed": self.speed,
             "paused": paused,
             "wall": time.time(),
@@ -483,11 +482,10 @@ class WorldServer:
             return {}
         return loads(query.payload.to_bytes(), limit)
 
-    def _authorise(self, robot_id: int, msg: dict[str, Any]) -> None:
+    def _authorise(self, robot_id: int) -> None:
+        """Who may send on `robot/<id>/...` is the router's access policy; here only the
+        body's state and the rate limit are checked (docs/protocol.md, "Security")."""
         rec = self.sim.record(robot_id)
-        secret = get_str(msg, "secret", max_len=128)
-        if not _same_secret(secret, rec.secret):
-            raise AuthError(f"wrong secret for robot {robot_id}")
         bucket = self._rate.setdefault(
             robot_id, TokenBucket(QUERY_RATE_PER_ROBOT, QUERY_RATE_PER_ROBOT)
         )
@@ -510,7 +508,6 @@ class WorldServer:
     def _on_register(self, query: zenoh.Query) -> dict[str, Any]:
         rid = protocol.robot_id_from_key(str(query.key_expr), "robot")
         msg = self._payload(query)
-        secret = get_str(msg, "secret", max_len=128, default="")
         claim = get_str(msg, "claim", max_len=128, default="")
         pose = Pose(*get_pose(msg, "pose", bound=100.0)) if msg.get("pose") is not None else None
         if pose is not None and not (
@@ -521,16 +518,12 @@ class WorldServer:
             raise AuthError(f"robot {rid} has no liveliness token at {self.keys.alive(rid)}")
         rec = self.sim.robots.get(rid)
         if rec is not None:
-            owner = bool(secret) and _same_secret(secret, rec.secret)
-            if not owner and rec.status == ALIVE and len(claim) >= 16:
-                # The same process asking again: the reply that carried its secret was lost
-                # (a Zenoh query timeout on a busy world), so it does not know it yet.
-                owner = _same_secret(claim, self._claims.get(rid, ""))
-            if rec.status == ALIVE and not owner:
+            # A live body is re-registered only by the process that holds it (its
+            # registration reply was lost); `claim` tells that process from a second one
+            # started with the same id.  An inert body is the id's again.
+            if rec.status == ALIVE and not (len(claim) >= 16 and claim == self._claims.get(rid)):
                 raise AuthError(f"robot id {rid} is live in another process")
-            if not owner:
-                rec.secret = secrets.token_hex(16)
-            self._revive(rid, "robot_reclaimed" if owner else "robot_taken_over")
+            self._revive(rid, "robot_reclaimed")
         else:
             rec = self.sim.spawn(rid, pose)
             self.event("robot_joined", rid)
@@ -540,7 +533,6 @@ class WorldServer:
         return {
             "ok": True,
             "id": rid,
-            "secret": rec.secret,
             "instance": self.instance,
             "t": self.sim.t,
             "dt": self.sim.dt,
@@ -556,8 +548,8 @@ class WorldServer:
 
     def _on_drive(self, query: zenoh.Query) -> dict[str, Any]:
         rid = protocol.robot_id_from_key(str(query.key_expr), "robot")
+        self._authorise(rid)
         msg = self._payload(query)
-        self._authorise(rid, msg)
         c = self.sim.record(rid).controller
         cmd = get_str(
             msg, "cmd", choices=("speed", "straight", "turn", "curve", "stop", "state", "set_pose")
@@ -601,7 +593,8 @@ class WorldServer:
         name = key.rsplit("/", 1)[-1]
         if name not in protocol.SENSORS:
             raise PayloadError(f"unknown sensor {name!r}; sensors are {list(protocol.SENSORS)}")
-        self._authorise(rid, self._payload(query))
+        self._authorise(rid)
+        self._payload(query)  # no fields, but malformed input is still refused
         t = self.sim.t
         if name == "camera":
             frame = self._take_frame(rid)
@@ -654,9 +647,7 @@ class WorldServer:
         try:
             rid = protocol.robot_id_from_key(str(sample.key_expr), "robot")
             msg = loads(sample.payload.to_bytes())
-            rec = self.sim.record(rid)
-            if not _same_secret(get_str(msg, "secret", max_len=128), rec.secret):
-                raise AuthError(f"wrong secret in ack of robot {rid}")
+            self.sim.record(rid)
             seq = protocol.get_int(msg, "seq", lo=0, hi=2**62)
             nxt = msg.get("next_t")
             next_t = None if nxt is None else get_float(msg, "next_t", lo=0.0, hi=1e12)
@@ -745,9 +736,6 @@ class WorldServer:
         msg = self._payload(query, protocol.MAX_ADMIN_BYTES)
         if op == "status":
             return self.status()
-        token = get_str(msg, "token", max_len=256, default="")
-        if not _same_secret(token, self.config.admin_token):
-            raise AuthError("admin operations need the world's admin token")
         sim = self.sim
         if op == "reset":
             seed = protocol.get_int(msg, "seed", lo=0, hi=2**32 - 1)
@@ -820,11 +808,3 @@ class WorldServer:
             ],
             "rejected_total": self.rejections.total,
         }
-
-
-def _same_secret(given: str, expected: str) -> bool:
-    """Constant-time comparison that never raises: `hmac.compare_digest` refuses str with
-    non-ASCII characters, and a payload may carry any (even lone surrogates)."""
-    return hmac.compare_digest(
-        given.encode("utf-8", "surrogatepass"), expected.encode("utf-8", "surrogatepass")
-    )

@@ -7,7 +7,6 @@ calibration routine drive it directly.
 from __future__ import annotations
 
 import math
-import secrets
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -44,7 +43,6 @@ class RobotRecord:
     """What the world knows of one robot process and its body."""
 
     robot_id: int
-    secret: str
     hue: float
     controller: VWController
     rng: np.random.Generator
@@ -73,10 +71,8 @@ class Simulation:
         return self.scenario.noise
 
     # lifecycle -----------------------------------------------------------------------------
-    def spawn(
-        self, robot_id: int, pose: Pose | None = None, secret: str | None = None
-    ) -> RobotRecord:
-        """Create (or, with the right secret, reclaim) the body of `robot_id`."""
+    def spawn(self, robot_id: int, pose: Pose | None = None) -> RobotRecord:
+        """Create (or bring back to life) the body of `robot_id`."""
         existing = self.robots.get(robot_id)
         if existing is not None:
             existing.status = ALIVE
@@ -100,7 +96,6 @@ class Simulation:
         )
         record = RobotRecord(
             robot_id,
-            secret or secrets.token_hex(16),
             robot_hue(robot_id),
             VWController(self.model, self.noise, rng, encoder),
             rng,

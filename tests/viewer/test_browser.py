@@ -67,11 +67,11 @@ async def test_the_page_shows_the_swarm_and_its_keys_drive_the_robots(
     world = await world_factory(scen, mode="realtime", speed=2.0)
     robots = [await robot_factory(world, rid) for rid in (1, 2)]
     programs = [
-        asyncio.create_task(program("implicit", True, None)(d), name=f"robot {d.robot_id}")
+        asyncio.create_task(program("implicit", True)(d), name=f"robot {d.robot_id}")
         for d in robots
     ]
     session = helpers.client_session(world.port, world.session.zid())
-    feed = LiveFeed(session, world.keys, LiveState(), helpers.ADMIN_TOKEN)
+    feed = LiveFeed(session, world.keys, LiveState())
     feed.declare()
     cameras = asyncio.create_task(feed.run_cameras(), name="cameras")
     driver = await in_thread(chrome)

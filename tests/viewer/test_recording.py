@@ -34,7 +34,7 @@ async def record_run(world_factory: Any, robot_factory: RobotFactory, path: Path
     world.server.taps.append(recorder.tap)
     recorder.subscribe(world.session, world.keys)
     devices = await robot_factory(world, 1, pose=(0.3, 0.6, 0.0))
-    robot = asyncio.create_task(program("implicit", True, None)(devices))
+    robot = asyncio.create_task(program("implicit", True)(devices))
     try:
         async with asyncio.timeout(WAIT_S):
             await asyncio.shield(world.task)

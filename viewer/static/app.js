@@ -117,7 +117,7 @@ function onHello(msg) {
   $("resume").textContent = replay ? "Play" : "Resume world";
   const canAdmin = replay || msg.admin;
   for (const id of ["pause", "resume", "speed", "set-speed"]) $(id).disabled = !canAdmin;
-  if (!canAdmin) $("world-controls").title = "start swarm-view with --admin-token to control the world";
+  if (!canAdmin) $("world-controls").title = "this viewer is read-only (--read-only)";
   if (replay) {
     const seek = $("seek");
     seek.min = msg.t0;
