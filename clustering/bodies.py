@@ -9,8 +9,9 @@ either side, and those columns would read as floor far beyond the body.
 
 The PSDs cannot tell a robot from a wall and read too far once two robots touch (thesis
 2.1), so two Pushers can go for one cube without either knowing.  At a cube near a wall
-that has cost runs their single cluster: one robot went round the cube or swept it closer
-to the wall, and the other then pushed it into the wall (seed 2, 280 s and 1096 s).
+one goes round the cube or sweeps it closer to the wall, and the other then pushes it
+into the wall (docs/decisions.md, "A cube near a wall is left to the robot already at
+it").
 """
 
 from __future__ import annotations

@@ -166,10 +166,12 @@ class BroadcastNode:
 
         A report near the best point is the same cluster, seen from another spot and
         dead-reckoned in another robot's frame: it neither moves the point nor sets its
-        density alone.  When one reading did both, the announced point hopped 384 times in
-        a 3200 s run (median 0.11 m, 25 hops over SAME_M), and every robot farther than
-        SAME_M from the hop re-based onto it; readings of one cluster ranged 0.56 to 1.50,
-        so a low one also let any other cluster take over (docs/communication.md)."""
+        density alone.  Were one reading to do both, the announced point would hop with
+        every report, each hop re-basing every robot farther than SAME_M from it; and
+        since readings of one cluster vary by a factor of two or more, a low one would let
+        any other cluster take over (docs/communication.md).  A new point must be
+        ADOPT_MARGIN denser (docs/decisions.md, "A denser spot must beat the own cluster
+        by 1.1x")."""
         best = self.best
         if best is not None and point.near(best):
             self.readings[sender] = (now, point.density)

@@ -26,13 +26,17 @@ MIN_RADIUS_M = 0.04
 """Extent of a cluster of one cube (half its diagonal), the least a measurement gives."""
 HALF_CUBE_M = 0.025
 ADJUST_GAIN = 0.5
-"""Share of the offset to the centre of density by which the origin moves per estimate."""
+"""Share of the offset to the centre of density by which the origin moves per estimate
+(docs/decisions.md, "The centre of density is weighted by floor area, and the cluster
+point moves half-way")."""
 OFF_WALL_M = 0.35
 """Least distance of the cluster point from a wall seen near it.  Cubes pushed to a point
 nearer a wall gather with too little room behind them for the go-round of 6.2.3, and a
 cluster point drifted (dead reckoning) behind a wall has every cube pushed into it."""
 ADOPT_MARGIN = 1.1
-"""A spot must be this much denser than the own cluster to be adopted (no dithering)."""
+"""A spot must be this much denser than the own cluster to be adopted (no dithering
+between two clusters of about equal size; docs/decisions.md, "A denser spot must beat the
+own cluster by 1.1x")."""
 OWN_READINGS = 5
 """The own cluster's density is the mean of this many latest readings of it."""
 
@@ -96,11 +100,10 @@ class ClusterPoint:
         """A new density reading of the own cluster (6.2.2): the density is the mean of the
         latest OWN_READINGS.
 
-        One reading varies with the spot it is taken from: in seed 1 (91e0ac3) one cluster
-        read 0.45 to 0.70 from its rim, and one robot's scan after a delivery read it at
-        1.93.  Kept as the density until the robot's next delivery, such an outlier let no
-        other cluster be taken (6.2.3 step 3): all six robots held the cluster of 12 while
-        a rival of 15 stood, and the run ended 15 + 15."""
+        One reading varies with the spot it is taken from, and a single outlier kept as
+        the density until the robot's next delivery would let no other cluster be taken
+        (6.2.3 step 3), even a clearly larger rival; the mean averages it and then forgets
+        it (docs/decisions.md, "The own cluster is measured from the fixed distance too")."""
         self.readings.append(value)
         self.density = sum(self.readings) / len(self.readings)
 

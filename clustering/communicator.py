@@ -200,9 +200,9 @@ class Communicator(Behavior):
         """Turn to the nearest robot body in view, if one is near, and measure again.
 
         The PSD sweep faces the nearest obstacle to within 20 degrees, and a partner that
-        moves meanwhile (it backs off, or closes in) is not there any more: in a recorded
-        run (seed 1, 900 s) 4 of 16 tries faced open floor or a wall while the camera
-        showed the partner 0.2 m off and 25 degrees aside."""
+        moves meanwhile (it backs off, or closes in) is not there any more: the robot may
+        face open floor or a wall while the camera shows the partner 0.2 m off and 25
+        degrees aside (docs/communication.md)."""
         near = seen[np.hypot(seen[:, 0], seen[:, 1]) <= PARTNER_MAX_M + ROBOT_DIAMETER_M]
         if not len(near):
             return range_m, seen

@@ -133,7 +133,9 @@ class HelloInbox:
     """Task: drains the radio all the time, keeping the latest Hellos for the Communicator.
 
     Draining keeps the radio's bounded inbox from filling with stale messages between
-    meetings; anything that is not a well-formed Hello is counted in `rejected`."""
+    meetings; anything that is not a well-formed Hello is counted in `rejected`.  It is a
+    fourth task beside UI, SIR and the Commander, where the thesis' case 2 ran three
+    threads (docs/decisions.md, "Case 2 runs a fourth task, the Hello inbox")."""
 
     def __init__(self, radio: Radio) -> None:
         self.radio = radio

@@ -19,7 +19,8 @@ A cube with too little room behind it for steps 5 to 8, near a wall, is pushed a
 wall first and off it at a shallow angle: the re-designed approach of thesis chapter 8
 (`clustering.walls`).  On the way the robot looks for a second cube in its path and for
 the next wall ahead of a leg, and it leaves a cube near a wall to another robot already
-at it (`clustering.bodies`): each of these lost cubes to the walls in recorded runs.  A
+at it (`clustering.bodies`), since each of these loses cubes to the walls
+(docs/decisions.md, "Pushing near walls").  A
 robot the camera shows in the way of a push is waited for, and if it stays, the cube is
 left and the robot avoided (thesis 5.3).  While pushing, a cube that is no longer in front
 (PSD and camera) is lost; the robot backs up and looks 20 degrees to either side to find
@@ -67,6 +68,10 @@ CONTACT_M = 0.06 + 0.025 + 0.005
 POSSESSION_PSD_M = 0.18
 POSSESSION_SIGHT_M = 0.16
 LOST_CHECKS = 3
+"""While pushing, the cube is held if the front PSD reads under POSSESSION_PSD_M or a cube
+is sighted within POSSESSION_SIGHT_M, and lost after LOST_CHECKS checks in a row with
+neither: the level PSDs cannot do the inclined PSD's check of thesis 6.2.3 alone
+(docs/decisions.md, "A pushed cube is checked by the front PSD and the camera")."""
 REDETECT_DEG = 20.0
 RELOCATE_M = 0.15
 """A cube sighted again this near where it was seen counts as the one looked for: two
@@ -77,7 +82,8 @@ LOST_CUBE_M = 0.25
 BACK_OFF_M = 0.20
 CIRCLE_CLEAR_M = 0.10
 """Going round a cube, anything this near on a front or front-side PSD ends the circle:
-a cube beside the circled one would be swept along (into a wall, in recorded runs).  The
+a cube beside the circled one would be swept along, perhaps into a wall
+(docs/decisions.md, "Where wall cubes come from, and two fixes").  The
 PSDs read too far below 6 cm (thesis 2.1), so a tighter threshold would miss it."""
 WAYPOINT_CLEAR_M = 0.08
 """Driving to a waypoint round a cube near a wall, an obstacle this near ends the move."""
@@ -89,8 +95,10 @@ for its density estimate (step 2), and nearer while it goes round or pushes."""
 CROWDED_WALL_M = 0.25
 """A cube this near a wall, with another robot at it, is left to that robot: a push off
 the wall (`walls.ROOM_M`) or a go-round at one robot length could both reach the wall.
-Two Pushers lost cubes 17 to 21 cm off a wall (seed 2); at 0.35 m the rule also left
-cubes a robot merely drove past, in the small arena, where most cubes are that near."""
+It holds cubes about 0.2 m off a wall, which two Pushers lose to it; at 0.35 m the rule
+would also leave cubes a robot merely drives past, as in the small arena, where most cubes
+are that near (docs/decisions.md, "A cube near a wall is left to the robot already at
+it")."""
 PATH_AHEAD_M = 0.30
 """A robot whose centre is this near ahead is in the way of a push: the pushed cube's far
 side is 0.115 m ahead of the pusher's centre, the other robot's back touches it with its
@@ -199,8 +207,9 @@ class Pusher(Behavior):
         """A fresh sighting; if the cube is not in view, look 20 degrees to either side.
 
         With `near`, only a cube seen within `within` of that point is the one looked for:
-        another, farther away, is not driven to (recorded runs: a cube lost while pushing
-        was "found" again a metre off, and driven into a wall)."""
+        another, farther away, is not driven to: a cube lost while pushing taken for one
+        a metre off would be driven into a wall (docs/decisions.md, "Cubes near a wall are
+        pushed off it along the wall")."""
         for turn in (0.0, -REDETECT_DEG, 2 * REDETECT_DEG):
             if turn:
                 await motion.turn(self.d, self.sir, turn)
@@ -257,9 +266,10 @@ class Pusher(Behavior):
         """From a fresh frame: the stretch of wall within `walls.ROOM_M` of the cube, and
         whether another robot is at the cube while a wall is near it (`CROWDED_WALL_M`).
 
-        Raises walls.Corner for a cube in a corner.  Two robots at one cube near a wall
-        do not see each other, and between them pushed such cubes into the wall in
-        recorded runs (`clustering.bodies`); this robot leaves the cube to the other."""
+        Raises walls.Corner for a cube in a corner.  Two robots at one cube near a wall,
+        neither seeing the other, push it into the wall between them (`clustering.bodies`);
+        this robot leaves the cube to the other (docs/decisions.md, "A cube near a wall is
+        left to the robot already at it")."""
         pose, image = await self._frame()
         tables = self.sir.tables
         at = (cube.x, cube.y)
@@ -332,8 +342,8 @@ class Pusher(Behavior):
 
     async def _wall_ahead(self, cube: CubeEstimate, leg: float) -> bool:
         """Whether a push of `leg` metres, straight on past the cube in front, would take
-        it into a wall in view.  Near a corner a leg along one wall can end in the next: a
-        recorded run (seed 6, 1456 s) pushed a cube 26 cm from a corner into it."""
+        it into a wall in view.  Near a corner a leg along one wall can end in the next
+        (docs/decisions.md, "Routes and legs near a wall are looked along first")."""
         pose, image = await self._frame()
         feet = walls.wall_feet_in(image, self.sir.tables)
         heading = math.radians(pose.theta_deg)
@@ -363,8 +373,9 @@ class Pusher(Behavior):
 
         The PSDs do not see cubes, and the route is planned round one cube only.  So the
         robot looks along the way first: another cube in it is left alone, and so is the
-        errand (GAVE_UP), with that cube in view for the Explorer to take on next.  In a
-        recorded run a drive to a waypoint swept a neighbour into the wall (seed 6, 37 s)."""
+        errand (GAVE_UP), with that cube in view for the Explorer to take on next: a drive
+        to a waypoint must not sweep a neighbour into the wall (docs/decisions.md, "Routes
+        and legs near a wall are looked along first")."""
         if await self._face(x, y) is motion.Outcome.STALLED:
             return Result.STALLED
         seen = await self.sir.look()
@@ -465,9 +476,9 @@ class Pusher(Behavior):
         it does (thesis 5.3).
 
         The PSDs cannot help: the front one reads the pushed cube, and the side ones look
-        40 degrees off the path.  A Pusher that drove on shoved the robot in its way
-        sideways into three cubes, and they pushed a fourth into a wall (seed 2 on
-        979aa2c, 563 s)."""
+        40 degrees off the path.  A Pusher that drove on would shove the robot in its way,
+        and whatever that robot is shoved into (docs/decisions.md, "A Pusher stops for a
+        robot in the way of its push")."""
         for x, y in self.sir.robots:
             ahead, left = self.sir.pose.to_local(float(x), float(y))
             if 0.0 < ahead < PATH_AHEAD_M and abs(left) < PATH_HALF_M:

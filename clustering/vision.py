@@ -170,8 +170,10 @@ class HueImage:
     """A camera frame as the detectors read it, converted once (6.1.2).
 
     A frame is looked at for cubes, robots and walls, and its conversion to hues costs
-    more than those scans together; SIR and the behaviours convert each frame once and
-    hand the result to every detector that looks at it.
+    more than those scans together; SIR and the behaviours convert each frame once, whole,
+    and hand the result to every detector that looks at it, where the thesis (6.2.1)
+    converted one row at a time (docs/decisions.md, "Each camera frame is converted to
+    hues once, whole").
     """
 
     hues: npt.NDArray[np.uint8]
@@ -294,7 +296,9 @@ def density_in(
     for the floor point under it, the bottom of its column's run of cube pixels, because the
     tables give distances for a cube's lowest row and a face's upper pixels would read as far
     away; and each weighs the floor area one pixel covers there (y_factor squared), so that a
-    far cube, small in the image, counts as much as a near one.
+    far cube, small in the image, counts as much as a near one (the thesis does not say its
+    weights; docs/decisions.md, "The centre of density is weighted by floor area, and the
+    cluster point moves half-way").
     """
     if len(images) != len(headings_deg) or not images:
         raise ValueError("give one heading per image, and at least one image")

@@ -126,7 +126,7 @@ ROBOT_CLEAR_M = 0.10
 floor from about 0.1 m ahead: a wall line nearer the robot than this is a bad fit."""
 NEAR_M = 0.5
 """A wall is taken to be near a point when a foot seen of it is this close: far enough to
-catch a point drifted well behind the wall (0.53 m in a recorded run came in steps), near
+catch a point drifted well behind the wall, by half a metre, near
 enough that the line fitted there is the wall the point lies at, not the next one."""
 
 
@@ -142,8 +142,9 @@ def moved_inside(
     The robot stands inside the arena, so a point on the far side of a wall line from
     the robot lies behind that wall.  A line that passes within ROBOT_CLEAR_M of the robot
     is no wall it saw, and says nothing: its feet scatter (far rows), its direction is
-    off, and the side the robot is on is a guess (a recorded run moved a point 0.65 m
-    behind a wall on one such line, seed 6, 1533 s)."""
+    off, and the side the robot is on is a guess, so moving a point by it can put the
+    point behind a real wall (docs/decisions.md, "A cluster point stays off the walls the
+    robot sees")."""
     try:
         stretch = wall_behind(feet, point, NEAR_M)
     except Corner:

@@ -49,6 +49,9 @@ class RadioConfig:
     latency_s: float = 0.0
     """Simulated seconds from send to delivery."""
     range_m: float = math.inf
+    """Metres within which a message is delivered, judged from the world's true distances;
+    unlimited by default, so thesis N112's local action needs a range set
+    (docs/decisions.md, "The radio range is unlimited by default")."""
     seed: int = 0
 
 

@@ -39,8 +39,8 @@ def generate(
     case, cubes touching the walls (the cube's own half diagonal is always kept, so a
     rotated cube still fits inside).  One robot length off each of two walls is not enough
     in a corner: a robot passing between the cube and either wall would touch one of them,
-    so it cannot get behind the cube, and the cube is never fetched (seed 6 failed on
-    every commit measured, on a cube 0.17 and 0.19 m off two walls; docs/decisions.md).
+    so it cannot get behind the cube, and the cube is never fetched (docs/decisions.md,
+    "Cubes are placed a robot length off the walls").
     `corner_margin=0` allows such cubes.
     """
     if cubes < 0:
