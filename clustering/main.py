@@ -14,6 +14,7 @@ import logging
 import math
 import sys
 from collections.abc import Awaitable, Callable
+from pathlib import Path
 
 import zenoh
 
@@ -30,6 +31,7 @@ from world import net
 from world.argtypes import non_negative
 from world.errors import PayloadError
 from world.protocol import MAX_ROBOT_ID, get_float, get_str, loads
+from world.security import DeploymentError
 
 log = logging.getLogger("swarm.robot")
 EXIT_USAGE, EXIT_ZENOH, EXIT_REFUSED = 2, 3, 4
@@ -114,6 +116,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_radio_arguments(r)
     r.add_argument(
         "--seed", type=int, default=0, help="seed of this robot's random choices and radio loss"
+    )
+    p.add_argument(
+        "--credentials",
+        type=Path,
+        metavar="DIR",
+        help="a swarm-keys deployment: log in as robot-<id> with DIR/robot-<id>.json5 "
+        "(with --id auto, the lowest free id that has credentials)",
     )
     p.add_argument(
         "--connect-timeout",
@@ -215,6 +224,7 @@ def main(argv: list[str] | None = None) -> int:
         radio=RadioConfig(args.radio_loss, args.radio_latency, args.radio_range, args.seed),
         connect_timeout_s=args.connect_timeout,
         auto_id=AutoId() if args.id is None else None,
+        credentials=args.credentials,
     )
     try:
         prog = program(args.strategy, args.autostart, args.seed, args.start_offset)
@@ -226,6 +236,7 @@ def main(argv: list[str] | None = None) -> int:
             (ZenohUnreachable, EXIT_ZENOH),
             (RegistrationError, EXIT_REFUSED),
             (FileNotFoundError, EXIT_USAGE),
+            (DeploymentError, EXIT_USAGE),
         ):
             if isinstance(leaf, kind):
                 print(f"swarm-robot: {leaf}", file=sys.stderr)

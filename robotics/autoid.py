@@ -72,13 +72,13 @@ class AutoId:
     def delay(self) -> float:
         return self.rng.uniform(0.0, self.window_s * 2 ** min(self.attempt, 4))
 
-    async def pick(self, session: zenoh.Session, keys: Keys) -> int:
+    async def pick(self, session: zenoh.Session, keys: Keys, issued: set[int] | None = None) -> int:
         """Wait for a settled view and the random delay, then take the lowest id that has no
-        liveliness token."""
+        liveliness token (and, with `issued`, has credentials)."""
         settled = await settled_live_ids(session, keys, self.settle_s)
         await asyncio.sleep(self.delay())
         live = settled | await live_ids(session, keys)
-        robot_id = self.chosen = lowest_free(live)
+        robot_id = self.chosen = lowest_free(live, issued=issued)
         log.info("robot id auto: took %d (live ids: %s)", robot_id, sorted(live) or "none")
         return robot_id
 
@@ -88,10 +88,12 @@ def seed_text() -> str:
     return f"{socket.gethostname()}/{os.getpid()}"
 
 
-def lowest_free(live: set[int], first: int = FIRST_ID) -> int:
+def lowest_free(live: set[int], first: int = FIRST_ID, issued: set[int] | None = None) -> int:
     for robot_id in range(first, MAX_ROBOT_ID + 1):
-        if robot_id not in live:
+        if robot_id not in live and (issued is None or robot_id in issued):
             return robot_id
+    if issued is not None:
+        raise RegistrationError(f"every robot id with credentials is live: {sorted(issued)}")
     raise RegistrationError(f"every robot id from {first} to {MAX_ROBOT_ID} is live")
 
 

@@ -17,6 +17,7 @@ import time
 from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import AsyncExitStack, asynccontextmanager
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import zenoh
@@ -36,6 +37,7 @@ from robotics.telemetry import Telemetry
 from robotics.timer import Timer
 from world.net import NetOptions, open_session
 from world.protocol import Keys
+from world.security import OBSERVER, Deployment
 
 log = logging.getLogger("swarm.robot")
 CONNECT_TIMEOUT_S = 30.0
@@ -53,6 +55,8 @@ class RobotOptions:
     connect_timeout_s: float = CONNECT_TIMEOUT_S
     auto_id: AutoId | None = None
     """`--id auto`: pick the lowest free id once connected (robot_id is then ignored)."""
+    credentials: Path | None = None
+    """A `swarm-keys` deployment: log in as `robot-<id>` with its config (see `join`)."""
 
 
 @dataclass
@@ -104,13 +108,35 @@ async def connect(opts: NetOptions, timeout: float) -> zenoh.Session:
         await asyncio.sleep(0.5)
 
 
+async def join(opts: RobotOptions, keys: Keys) -> RobotOptions:
+    """With credentials, the id decides the login: `--id auto` first picks a free id among
+    the issued ones, looking at the tokens with the observer's login (which may list them),
+    then the robot connects as `robot-<id>`.  Without, `opts` is unchanged."""
+    if opts.credentials is None:
+        return opts
+    deployment = Deployment(opts.credentials)
+    if opts.auto_id is not None:
+        scout = await connect(_login(deployment.config(OBSERVER)), opts.connect_timeout_s)
+        try:
+            picked = await opts.auto_id.pick(scout, keys, set(deployment.robot_ids))
+        finally:
+            scout.close()
+        opts = replace(opts, robot_id=picked)
+    return replace(opts, net=_login(deployment.robot_config(opts.robot_id)))
+
+
+def _login(config: Path) -> NetOptions:
+    return NetOptions(config_file=str(config), mode=None)
+
+
 @asynccontextmanager
 async def open_devices(opts: RobotOptions) -> AsyncIterator[Devices]:
     async with AsyncExitStack() as stack:
+        keys = Keys(opts.world)
+        opts = await join(opts, keys)
         session = await connect(opts.net, opts.connect_timeout_s)
         stack.callback(session.close)
-        keys = Keys(opts.world)
-        if opts.auto_id is not None:
+        if opts.auto_id is not None and opts.credentials is None:
             opts = replace(opts, robot_id=await opts.auto_id.pick(session, keys))
         link = WorldLink(session, keys, opts.robot_id, opts.start_pose)
         await link.ensure_id_free()
