@@ -15,6 +15,11 @@ Figures (each from real `swarm-world` and `swarm-robot` processes on loopback):
      per simulated second, and CPU milliseconds per simulated second of the world and of
      the median robot, read from /proc.  The CPU figures are the ones to compare between
      runs and machines; wall speed depends on the load, which is printed beside them.
+  4. With `--security both`: every case with security on (TLS, logins, the router's access
+     policy; the default) and off, and the round trip of a robot's PSD query through the
+     router with and without, interleaved; printed as on/off ratios.
+
+    python benchmarks/robot_bench.py --throughput-only --cases implicit6 --security both
 """
 
 from __future__ import annotations
@@ -44,6 +49,8 @@ from world.protocol import Keys, dumps  # noqa: E402
 from world.security import robot_user  # noqa: E402
 
 REGISTER_TIMEOUT_S = 300.0
+RTT_ROBOT = 9
+RTT_WARMUP = 50
 MEASURE_TIMEOUT_S = 1800.0
 """Wall seconds a throughput case may take to reach each of its two clock marks."""
 
@@ -204,8 +211,48 @@ CASES = {
 }
 
 
+async def query_rtt(world_args: list[str], n: int) -> dict[str, list[float]]:
+    """Round trips of a robot's PSD query through the router to the world, with security
+    on (TLS, login, access control) and off, interleaved so that machine noise hits both."""
+    async with (
+        Swarm([*world_args, "--paused"]) as on,
+        Swarm([*world_args, "--paused"], secure=False) as off,
+    ):
+        sessions: dict[str, tuple[zenoh.Session, str]] = {}
+        tokens = []
+        for name, swarm in (("on", on), ("off", off)):
+            opts = swarm.launcher.net_options(robot_user(RTT_ROBOT))
+            session = await asyncio.to_thread(net.open_session, opts)
+            tokens.append(session.liveliness().declare_token(swarm.keys.alive(RTT_ROBOT)))
+            deadline = time.monotonic() + REGISTER_TIMEOUT_S
+            while True:
+                reply = await net.query(session, swarm.keys.register(RTT_ROBOT), b"{}", 5.0)
+                if reply and reply[0].ok is not None:
+                    break
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"security {name}: robot {RTT_ROBOT} cannot register")
+                await asyncio.sleep(0.1)
+            sessions[name] = (session, swarm.keys.sensor(RTT_ROBOT, "psd"))
+        times: dict[str, list[float]] = {"on": [], "off": []}
+        for i in range(n + RTT_WARMUP):
+            for name, (session, key) in sessions.items():
+                t0 = time.perf_counter()
+                replies = await asyncio.to_thread(
+                    lambda s=session, k=key: list(s.get(k, payload=b"{}", timeout=5.0))
+                )
+                if len(replies) != 1 or replies[0].ok is None:
+                    raise RuntimeError(f"security {name}: the PSD query failed")
+                if i >= RTT_WARMUP:
+                    times[name].append(1000.0 * (time.perf_counter() - t0))
+        for token in tokens:
+            token.undeclare()
+        for session, _ in sessions.values():
+            session.close()
+        return times
+
+
 async def throughput(
-    case: Case, seed: int, warmup: float, span: float, extra_world: list[str]
+    case: Case, seed: int, warmup: float, span: float, extra_world: list[str], secure: bool = True
 ) -> dict[str, Any]:
     """Run `case` in lockstep and measure it over `span` simulated seconds after `warmup`.
 
@@ -216,7 +263,7 @@ async def throughput(
         "--seed", str(seed), "--clock", "lockstep", "--straggler-timeout", "15", "--paused",
         *extra_world,
     ]  # fmt: skip
-    async with Swarm(world_args) as swarm:
+    async with Swarm(world_args, secure=secure) as swarm:
         t_spawn = time.monotonic()
         robot_flags = ["--strategy", case.strategy, "--autostart", "--seed", str(seed)]
         for rid in range(1, case.robots + 1):
@@ -251,6 +298,7 @@ async def throughput(
         robots = [1000.0 * (c1[k] - c0[k]) / sim for k in pids if k.startswith("robot ")]
         return {
             "case": case,
+            "secure": secure,
             "registered_s": t_registered,
             "sim_per_wall": sim / (w1 - w0),
             "rounds_per_sim_s": (q1 - q0) / sim,
@@ -266,7 +314,7 @@ async def throughput(
 
 def print_throughput_header() -> None:
     print(
-        f"{'case':>10} {'arena m':>7} {'register s':>10} {'sim s/wall s':>12} "
+        f"{'case':>10} {'security':>8} {'arena m':>7} {'register s':>10} {'sim s/wall s':>12} "
         f"{'rounds/sim s':>12} {'world ms/sim s':>14} {'median robot':>12} {'router':>6} "
         f"{'all robots':>10} {'alive':>5} {'load 1min':>9}"
     )
@@ -275,7 +323,7 @@ def print_throughput_header() -> None:
 def print_throughput(r: dict[str, Any]) -> None:
     case = r["case"]
     print(
-        f"{case.name:>10} {case.arena:>5.1f}^2 {r['registered_s']:>10.1f} "
+        f"{case.name:>10} {'on' if r['secure'] else 'off':>8} {case.arena:>5.1f}^2 {r['registered_s']:>10.1f} "
         f"{r['sim_per_wall']:>12.2f} {r['rounds_per_sim_s']:>12.1f} {r['world_ms']:>14.1f} "
         f"{r['robot_ms']:>12.1f} {r['router_ms']:>6.0f} {r['robots_ms']:>10.0f} {r['alive']:>5} "
         f"{r['load']:>9.1f}",
@@ -309,9 +357,29 @@ async def bench(args: argparse.Namespace) -> None:
         "from /proc, per simulated second (it barely depends on the machine's load, wall "
         "speed does):"
     )
+    modes = {"on": [True], "off": [False], "both": [True, False]}[args.security]
+    if args.security == "both":
+        rtt = await query_rtt(world_args, args.rtt_queries)
+        on, off = (statistics.median(rtt[k]) for k in ("on", "off"))
+        print(
+            f"PSD query round trip through the router, median of {args.rtt_queries}: security "
+            f"on {on:.3f} ms, off {off:.3f} ms, on/off {on / off:.2f}"
+        )
     print_throughput_header()
     for name in args.cases:
-        print_throughput(await throughput(CASES[name], args.seed, args.warmup, args.span, []))
+        rows = [
+            await throughput(CASES[name], args.seed, args.warmup, args.span, [], secure)
+            for secure in modes
+        ]
+        for r in rows:
+            print_throughput(r)
+        if len(rows) == 2:
+            print(
+                f"{name}: security on/off: speed {rows[0]['sim_per_wall'] / rows[1]['sim_per_wall']:.2f}, "
+                f"world CPU {rows[0]['world_ms'] / rows[1]['world_ms']:.2f}, router CPU "
+                f"{rows[0]['router_ms'] / rows[1]['router_ms']:.2f}, median robot CPU "
+                f"{rows[0]['robot_ms'] / rows[1]['robot_ms']:.2f}"
+            )
     print(f"total benchmark wall time: {time.monotonic() - t_all:.0f} s")
 
 
@@ -338,6 +406,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--span", type=float, default=30.0, help="simulated s measured")
     p.add_argument("--first-psd-runs", type=int, default=5, help="start-up latency samples")
     p.add_argument("--seed", type=int, default=2, help="world and robot seed (default 2)")
+    p.add_argument(
+        "--security",
+        choices=("on", "off", "both"),
+        default="on",
+        help="TLS, logins and access control (default on); both: each case twice, and "
+        "the query round trip with and without, in one run",
+    )
+    p.add_argument(
+        "--rtt-queries", type=int, default=500, help="round trips timed with --security both"
+    )
     p.add_argument(
         "--throughput-only", action="store_true", help="skip the memory and start-up figures"
     )

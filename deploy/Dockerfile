@@ -38,5 +38,7 @@ COPY --from=build /dist /dist
 RUN pip install --quiet --no-index /dist/*.whl \
     && install -D -m 0644 /dist/zenoh-robot.json5 /etc/swarm/zenoh-robot.json5 && rm -rf /dist \
     && swarm-robot --help >/dev/null && swarm-router --help >/dev/null \
+    && { command -v openssl >/dev/null || { apt-get update -qq \
+        && apt-get install -y -qq --no-install-recommends openssl && rm -rf /var/lib/apt/lists/*; }; } \
     && useradd --system --user-group --home-dir /nonexistent --shell /usr/sbin/nologin swarm
 USER swarm

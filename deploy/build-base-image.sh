@@ -15,7 +15,7 @@ SUITE="bookworm"
 MIRROR="${DEBIAN_MIRROR:-http://deb.debian.org/debian}"
 CACHE_DIR="${SWARM_DEBOOTSTRAP_CACHE:-/var/cache/swarm-debootstrap}"
 FORCE=0
-PACKAGES="python3,python3-venv,python3-pip,ca-certificates"
+PACKAGES="python3,python3-venv,python3-pip,ca-certificates,openssl"
 
 usage() {
     cat <<EOF

@@ -133,7 +133,7 @@ def project(tmp_path: Path) -> Iterator[Project]:
         SWARM_OUT=str(out),
         SWARM_UID=str(os.getuid()),
         SWARM_GID=str(os.getgid()),
-        SWARM_ADMIN_TOKEN=secrets.token_hex(8),
+        SWARM_KEYS=str(tmp_path / "keys"),  # a host folder: this test logs in as operator
     )
     p = Project(compose, f"swarmtest{os.getpid()}{secrets.token_hex(3)}", env, out)
     p.timings.update(base_image_s=t1 - t0, wheels_s=t2 - t1)
@@ -168,10 +168,19 @@ def test_compose_swarm_carries_on_after_a_robot_container_is_killed(project: Pro
     project("up", "-d", "--no-build", "--scale", f"robot={ROBOTS}", timeout=600)
     port = project("port", "router", "7447").strip().rsplit(":", 1)[-1]
     assert port.isdigit(), f"no host port for the router: {port!r}"
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
+    keys = Path(project.env["SWARM_KEYS"]) / "deployment"
+    stranger = zenoh.Config()  # no credentials: the router turns it away
+    stranger.insert_json5("mode", '"client"')
+    stranger.insert_json5("connect/endpoints", json.dumps([f"tls/127.0.0.1:{port}"]))
+    stranger.insert_json5("scouting/multicast/enabled", "false")
+    stranger.insert_json5(
+        "transport/link/tls/root_ca_certificate", json.dumps(str(keys / "ca.pem"))
+    )
+    with pytest.raises(zenoh.ZError):
+        zenoh.open(stranger).close()
+    conf = zenoh.Config.from_file(str(keys / "operator.json5"))  # paths inside the container
+    conf.insert_json5("connect/endpoints", json.dumps([f"tls/127.0.0.1:{port}"]))
+    conf.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(str(keys / "ca.pem")))
     project.session = zenoh.open(conf)
 
     # Every robot registered with an id of its own, and simulated time moves.

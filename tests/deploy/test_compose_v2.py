@@ -169,7 +169,6 @@ def compose_env(out: Path) -> dict[str, str]:
         SWARM_OUT=str(out),
         SWARM_UID=str(os.getuid()),
         SWARM_GID=str(os.getgid()),
-        SWARM_ADMIN_TOKEN=secrets.token_hex(8),
     )
     return env
 
@@ -195,7 +194,9 @@ def test_compose_v2_and_v1_read_the_file_without_a_warning(tmp_path: Path) -> No
         # v2 warns on stderr about what it ignores or finds obsolete (a top-level `version`).
         assert not proc.stderr.strip(), f"compose v2 warns about the file: {proc.stderr}"
         services: dict[str, Any] = json.loads(proc.stdout)["services"]
-        expected = {"router", "world", "robot", "progress"} | ({"viewer"} if profile else set())
+        expected = {"keys", "router", "world", "robot", "progress"} | (
+            {"viewer"} if profile else set()
+        )
         assert set(services) == expected
         for name, service in services.items():
             # One image for all, and a build for each, or v2 would try to pull it.
@@ -289,6 +290,8 @@ def test_compose_v2_runs_the_demo_and_a_killed_robot_leaves_the_rest_running(
         f"{name}-robot-{i}" for i in range(1, ROBOTS + 1)
     }
     before = states(name)
+    # The one-shot keys service has issued the credentials and exited.
+    assert before.pop(f"{name}-keys-1") == "exited", before
     assert set(before) == expected and set(before.values()) == {"running"}, before
 
     t_kill = time.monotonic()
@@ -300,6 +303,7 @@ def test_compose_v2_runs_the_demo_and_a_killed_robot_leaves_the_rest_running(
     timings["kill_to_progress_s"] = time.monotonic() - t_kill
     after = states(name)
     assert after.pop(f"{name}-robot-1") == "exited", after
+    assert after.pop(f"{name}-keys-1") == "exited", after
     assert set(after.values()) == {"running"}, after
 
     t_down = time.monotonic()
