@@ -39,7 +39,7 @@ async def world_factory() -> AsyncIterator[Callable[..., Awaitable[RunningWorld]
 
 @pytest.fixture
 async def world(world_factory: Callable[..., Awaitable[RunningWorld]]) -> RunningWorld:
-    """A lockstep world with defaults: 5 cubes, noise off, admin token helpers.ADMIN_TOKEN."""
+    """A lockstep world with defaults: 5 cubes, noise off."""
     return await world_factory()
 
 

@@ -11,6 +11,7 @@ import asyncio
 import contextlib
 import importlib.util
 import json
+import secrets
 import socket
 import sys
 import time
@@ -50,7 +51,6 @@ def benchmark_script(name: str) -> ModuleType:
 
 WAIT_S = 20.0
 """Upper bound of any wait on the world: generous, since only a failure ever reaches it."""
-ADMIN_TOKEN = "test-admin-token"
 
 
 def free_port() -> int:
@@ -180,7 +180,6 @@ class RunningWorld:
     task: asyncio.Task[None]
     port: int
     keys: Keys
-    token: str
     clients: list[zenoh.Session] = field(default_factory=list)
 
     @property
@@ -197,11 +196,10 @@ class RunningWorld:
         self.clients.append(session)
         return session
 
-    async def admin(
-        self, session: zenoh.Session, op: str, token: str | None = ADMIN_TOKEN, **fields: Any
-    ) -> dict[str, Any]:
-        payload = dict(fields) if token is None else {"token": token, **fields}
-        return await ask_json(session, self.keys.admin(op), payload)
+    async def admin(self, session: zenoh.Session, op: str, **fields: Any) -> dict[str, Any]:
+        """An admin operation: the payload carries only its fields (who may call it is the
+        router's access policy; an in-process world has no router)."""
+        return await ask_json(session, self.keys.admin(op), fields)
 
     async def stop(self) -> None:
         """Stop the server loop, then close it and every session (idempotent)."""
@@ -229,18 +227,17 @@ async def start_world(
 ) -> RunningWorld:
     """Build a world (noise off, 5 seeded cubes by default) and run it in this loop.
 
-    `config` holds `WorldConfig` fields; `admin_token` defaults to ADMIN_TOKEN.
+    `config` holds `WorldConfig` fields.
     """
     if sim is None:
         if scen is None:
             scen = scenario.generate(cubes=5, seed=1, noise=NoiseModel.off())
         sim = Simulation(scen)
-    config.setdefault("admin_token", ADMIN_TOKEN)
     keys = Keys(world or f"test-{uuid.uuid4().hex[:8]}")
     session = net.open_session(net.NetOptions(listen=(f"tcp/127.0.0.1:{port}",), connect=()))
     server = WorldServer(sim, keys, session, WorldConfig(**config))
     task = asyncio.create_task(server.run(), name=f"world {keys.world}")
-    return RunningWorld(server, session, task, port, keys, config["admin_token"])
+    return RunningWorld(server, session, task, port, keys)
 
 
 @contextlib.asynccontextmanager
@@ -279,7 +276,8 @@ class RobotClient:
     """A well-behaved robot process, minus the process: token, registration, drive, sensors.
 
     It acks every lockstep tick with `next_t(clock)` (None by default) while `acking`;
-    set `acking = False` to play a hung robot.
+    set `acking = False` to play a hung robot.  Like robotics/link.py it sends its `claim`
+    (one per client, as one per process) with every registration.
     """
 
     def __init__(
@@ -288,7 +286,9 @@ class RobotClient:
         self.session, self.keys, self.id = session, keys, robot_id
         self.next_t: NextT = next_t or (lambda clock: None)
         self._acking = True
-        self.secret: str | None = None
+        self.claim = secrets.token_hex(16)
+        self.registered = False
+        """Whether a registration succeeded (acks go out only then)."""
         self.clock: dict[str, Any] | None = None
         self.clocks: list[dict[str, Any]] = []
         """Every tick received, in order (`wait_clock` only looks at the latest)."""
@@ -332,17 +332,18 @@ class RobotClient:
     async def register(
         self,
         pose: list[float] | None = None,
-        secret: str | None = None,
         *,
+        claim: str | None = None,
         retry: bool = True,
         timeout: float = WAIT_S,
     ) -> dict[str, Any]:
-        """Register (or reclaim with `secret`); retries while the world has not seen the token."""
-        payload: dict[str, Any] = {}
+        """Register (or reclaim); retries while the world has not seen the token.
+
+        It sends `claim` (default: this client's own; "" sends none)."""
+        claim = self.claim if claim is None else claim
+        payload: dict[str, Any] = {"claim": claim} if claim else {}
         if pose is not None:
             payload["pose"] = pose
-        if secret is not None:
-            payload["secret"] = secret
         async with asyncio.timeout(timeout):
             while True:
                 try:
@@ -354,24 +355,20 @@ class RobotClient:
                     if not (retry and "no liveliness token" in exc.message):
                         raise
                 else:
-                    self.secret = reply["secret"]
+                    self.registered = True
                     self._ack_latest()
                     return reply
                 await asyncio.sleep(0.02)
 
     async def drive(self, cmd: str, **fields: Any) -> dict[str, Any]:
-        payload = {"secret": self.secret, "cmd": cmd, **fields}
+        payload = {"cmd": cmd, **fields}
         return await ask_json(self.session, self.keys.drive(self.id), payload)
 
     async def sensor(self, name: str) -> dict[str, Any]:
-        return await ask_json(
-            self.session, self.keys.sensor(self.id, name), {"secret": self.secret}
-        )
+        return await ask_json(self.session, self.keys.sensor(self.id, name), {})
 
     async def camera(self) -> np.ndarray:
-        sample = await ask(
-            self.session, self.keys.sensor(self.id, "camera"), {"secret": self.secret}
-        )
+        sample = await ask(self.session, self.keys.sensor(self.id, "camera"), {})
         assert sample.attachment is not None
         meta = json.loads(sample.attachment.to_bytes())
         return np.frombuffer(sample.payload.to_bytes(), np.uint8).reshape(meta["shape"])
@@ -396,12 +393,12 @@ class RobotClient:
         """Ack the latest tick once.  A tick can arrive before the registration reply has been
         handled, so registering (and resuming acks) acks it too, as robotics/timer.py does."""
         clock = self.clock
-        if not (self._acking and self.secret and self._pub and clock):
+        if not (self._acking and self.registered and self._pub and clock):
             return
         if clock["seq"] == self._acked_seq:
             return
         self._acked_seq = clock["seq"]
-        msg = {"secret": self.secret, "seq": clock["seq"], "next_t": self.next_t(clock)}
+        msg = {"seq": clock["seq"], "next_t": self.next_t(clock)}
         self._pub.put(dumps(msg))
         self.acked += 1
 

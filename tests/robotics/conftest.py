@@ -29,7 +29,9 @@ async def robot_factory(world_factory: Any) -> AsyncIterator[RobotFactory]:
 
 @pytest.fixture
 async def launcher() -> AsyncIterator[RecordingLauncher]:
-    """A Launcher on a free port with a unique world name; every child is gone afterwards."""
+    """A Launcher on a free port with a unique world name, secure (the default: its own
+    deployment of credentials; join it with `launcher.open_session("operator")`); every
+    child is gone afterwards."""
     launch = RecordingLauncher(world_name=unique_world("proc"))
     try:
         yield launch

@@ -117,8 +117,6 @@ async def test_swarm_ctl_pauses_a_lockstep_world_at_a_simulated_time(world_facto
         world.keys.world,
         "--connect",
         world.endpoint,
-        "--token",
-        world.token,
         "world",
         "pause_at",
         "2.5",

@@ -28,13 +28,15 @@ async def test_registered_robot_appears_in_truth_and_status(
     c = world.client()
     truth = Watch(c, world.keys.truth)
     d = await robot_factory(world, 7, (0.4, 0.7, math.radians(30)))
-    assert d.link.registered.is_set() and d.link.secret
+    assert d.link.registered.is_set() and d.link.instance == world.server.instance
+    # The robot learns how far one lockstep round may move the clock (robotics/timer.py).
+    assert d.link.max_skip == world.server.config.max_skip
     assert d.link.mode == "lockstep"
     msg = await truth.wait_for(lambda m: body(m, 7) is not None)
     b = body(msg, 7)
     assert b is not None and b["status"] == ALIVE
     assert b["pose"] == pytest.approx([0.4, 0.7, math.radians(30)], abs=1e-6)
-    status = await world.admin(c, "status", token=None)
+    status = await world.admin(c, "status")
     assert {"id": 7, "status": ALIVE, "token": True} in status["robots"]
 
 

@@ -1,8 +1,9 @@
 """Robot and world processes dying and coming back: kill -9 and resume, SIGTERM, teardown.
 
 Every test here starts real `swarm-world` and `swarm-robot` processes (through the
-Launcher) and watches them from outside: ground truth and admin status over Zenoh, log
-lines, and /proc.
+Launcher, secure by default: TLS, a password per process and the router's access policy)
+and watches them from outside, as the operator: ground truth and admin status over Zenoh,
+log lines, and /proc.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import contextlib
 import json
 import math
 import os
+import shutil
 import signal
 import time
 from pathlib import Path
@@ -19,7 +21,7 @@ from typing import Any
 
 import pytest
 
-from tests.helpers import Watch, ask_json, client_session, free_port
+from tests.helpers import Watch, ask_json, free_port
 from tests.robotics.support import (
     WAIT_S,
     RecordingLauncher,
@@ -81,7 +83,7 @@ async def test_world_killed_and_resumed_robot_reclaims_its_body(
     await launcher.start_world([*WORLD_ARGS, "--checkpoint", str(ck), "--checkpoint-every", "1"])
     await launcher.start_robot(1, ["--autostart", "--pose", "1.0,1.0,0"])
     robot_pid = launcher.pid("robot 1")
-    c = client_session(launcher.port)
+    c = launcher.open_session("operator")
     try:
         truth = Watch(c, keys.truth)
         await wait_moving(truth, 1)
@@ -124,7 +126,7 @@ async def test_sigterm_stops_a_driving_robot_and_shutdown_leaves_no_child(
     await launcher.start_world(WORLD_ARGS)
     await launcher.start_robot(1, ["--autostart", "--pose", "0.6,1.0,0"])
     await launcher.start_robot(2, ["--pose", "1.6,1.6,0"])  # stays stopped: time keeps going
-    c = client_session(launcher.port)
+    c = launcher.open_session("operator")
     try:
         truth = Watch(c, keys.truth)
         await truth.wait_for(lambda m: (body(m, 2) or {}).get("status") == ALIVE)
@@ -150,20 +152,32 @@ async def test_sigterm_stops_a_driving_robot_and_shutdown_leaves_no_child(
         assert not processes_with(f"--id 1 --world {launcher.world_name}")
 
         pids = [child.process.pid for child in launcher.children.values()]
+        assert launcher.secure and launcher.deployment is not None
+        deployment = launcher.deployment.root
+        launched = processes_with(str(deployment))
+        assert sorted(launched) == sorted(
+            launcher.children[n].process.pid for n in launcher.alive()
+        )
         await launcher.shutdown()
         assert not launcher.alive()
         for p in pids:
             with pytest.raises(ProcessLookupError):
                 os.kill(p, 0)
         assert not processes_with(launcher.world_name), "no orphan of this swarm"
+        assert not processes_with(str(deployment)), "not even the router"
+        assert not deployment.exists(), "its credentials are deleted"
     finally:
         c.close()
 
 
-async def test_killed_launcher_leaves_no_orphan() -> None:
-    """swarm-launch killed with -9: its router, world and robots notice and exit by themselves."""
+async def test_killed_launcher_leaves_no_orphan(tmp_path: Path) -> None:
+    """swarm-launch killed with -9: its router, world and robots notice and exit by themselves.
+
+    Its children are told by the deployment it issued: it makes that directory under
+    $TMPDIR, and every child gets `--zenoh-config <deployment>/<user>.json5`."""
     port = free_port()
-    where = f"tcp/127.0.0.1:{port}"
+    where = str(tmp_path.resolve())
+    env = {**child_env(), "TMPDIR": where}
     proc = await asyncio.create_subprocess_exec(
         executable("swarm-launch"),
         "--robots",
@@ -173,7 +187,7 @@ async def test_killed_launcher_leaves_no_orphan() -> None:
         "--world-arg=--cubes=0",
         stdout=asyncio.subprocess.PIPE,
         stderr=asyncio.subprocess.STDOUT,
-        env=child_env(),
+        env=env,
     )
     lines: list[str] = []
 
@@ -187,6 +201,11 @@ async def test_killed_launcher_leaves_no_orphan() -> None:
         await poll(lambda: sum("registered with the world" in ln for ln in lines) >= 2, every=0.05)
         children = processes_with(where)
         assert len(children) == 4, children  # the router, the world and two robots
+        deployments = list(tmp_path.glob("swarm-keys-*/deployment"))
+        assert len(deployments) == 1, "a secure launch, with a deployment of its own"
+        for pid in children:
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+            assert b"--zenoh-config" in cmdline and b"--connect" not in cmdline, cmdline
         proc.kill()
         await proc.wait()
         await poll(lambda: not processes_with(where), timeout=15.0, every=0.05)
@@ -199,3 +218,5 @@ async def test_killed_launcher_leaves_no_orphan() -> None:
             await proc.wait()
         async with asyncio.timeout(WAIT_S):
             await reader
+        for deployment in tmp_path.glob("swarm-keys-*"):  # a killed launcher cannot delete it
+            shutil.rmtree(deployment, ignore_errors=True)

@@ -43,7 +43,8 @@ async def test_unicast_broadcast_and_seeded_loss_between_robot_processes(
     world_factory,
 ) -> None:
     world = await world_factory(EMPTY)
-    launch = RecordingLauncher(port=world.port, world_name=world.keys.world)
+    # The world runs in this process, an insecure peer on `port`: a plain-TCP launch.
+    launch = RecordingLauncher(port=world.port, world_name=world.keys.world, secure=False)
     module, common = "tests.robotics.radio_peer", ["--world", world.keys.world]
     common += ["--connect", world.endpoint]
     try:

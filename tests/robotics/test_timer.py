@@ -136,13 +136,17 @@ class FakeSession:
         self.puts.append((key, json.loads(payload)))
 
 
-def fake_timer(registered: bool = True) -> tuple[Timer, FakeSession, SimpleNamespace]:
-    """A Timer whose link is registered (unless told otherwise) with world run "w1"."""
+def fake_timer(
+    registered: bool = True, max_skip: float = 1.0
+) -> tuple[Timer, FakeSession, SimpleNamespace]:
+    """A Timer whose link is registered (unless told otherwise) with world run "w1", whose
+    lockstep clock moves at most `max_skip` a round (the registration reply's; these tests
+    feed steps of up to 0.5 s, as `swarm-world --max-skip 1` may)."""
     link = SimpleNamespace(
         robot_id=9,
         keys=Keys("unit"),
-        secret="s3cret",
         instance="w1",
+        max_skip=max_skip,
         registered=asyncio.Event(),
         in_flight=0,
         idle=asyncio.Event(),
@@ -156,8 +160,8 @@ def fake_timer(registered: bool = True) -> tuple[Timer, FakeSession, SimpleNames
     return Timer(session, link), session, link  # type: ignore[arg-type]
 
 
-def tick(timer: Timer, t: float, seq: int, instance: str = "w1") -> None:
-    msg = {"instance": instance, "t": t, "seq": seq, "mode": "lockstep", "speed": 1.0, "dt": 0.01}
+def tick(timer: Timer, t: float, seq: int, instance: str = "w1", mode: str = "lockstep") -> None:
+    msg = {"instance": instance, "t": t, "seq": seq, "mode": mode, "speed": 1.0, "dt": 0.01}
     timer._on_clock(FakeSample(msg))
 
 
@@ -200,7 +204,7 @@ async def test_a_tick_that_overtakes_the_registration_reply_is_still_acked() -> 
                 await asyncio.sleep(0.001)  # a timer wait: the robot's loop can settle
         key, ack = session.puts[0]
         assert key == Keys("unit").ack(9)
-        assert ack == {"secret": "s3cret", "seq": 7, "next_t": None}
+        assert ack == {"seq": 7, "next_t": None}, "an ack carries no credential"
     finally:
         task.cancel()
 
@@ -247,3 +251,59 @@ async def test_a_resumed_worlds_tick_with_an_acked_seq_is_acked_and_a_stale_one_
         assert [ack["seq"] for _, ack in session.puts] == [5, 5]
     finally:
         task.cancel()
+
+
+async def test_a_tick_that_runs_the_clock_back_or_too_far_ahead_is_refused() -> None:
+    """Within one run of the world (one instance) its clock never goes back, and in lockstep
+    it moves at most max_skip (and two steps) a round: a tick that breaks this is forged or
+    corrupt.  It is a rejected clock message; the robot's time, its sleepers and its acks
+    go on as if it never came."""
+    timer, session, _ = fake_timer(max_skip=0.25)
+    task = asyncio.create_task(timer.run_lockstep())
+    rejected = timer._rejections.counts
+    try:
+        tick(timer, 1.0, 10)
+        await poll(lambda: len(session.puts) == 1)
+        sleeper = asyncio.create_task(timer.sleep(0.4))  # until t = 1.4
+        await spin()
+        # Back in time, by a lot or by a hair: refused, nothing acked.
+        for t, seq in ((0.5, 11), (1.0 - 0.01, 12), (0.0, 13)):
+            tick(timer, t, seq)
+            await spin()
+        assert rejected["clock"] == 3
+        assert (timer.t, timer.seq) == (1.0, 10)
+        # Further ahead than max_skip + 2 dt = 0.27 s in one round: refused, the sleeper
+        # (due at 1.4) stays asleep, nothing acked.
+        for t, seq in ((1.0 + 0.28, 14), (1.5, 15), (1e9, 16)):
+            tick(timer, t, seq)
+            await spin()
+        assert rejected["clock"] == 6
+        assert (timer.t, timer.seq) == (1.0, 10) and not sleeper.done()
+        assert [ack["seq"] for _, ack in session.puts] == [10]
+        # The world's real ticks are still taken: a step of max_skip, then one of 0.15 s.
+        tick(timer, 1.25, 17)
+        await poll(lambda: len(session.puts) == 2)
+        assert not sleeper.done()
+        tick(timer, 1.4, 18)
+        async with asyncio.timeout(WAIT_S):
+            await sleeper
+        await poll(lambda: len(session.puts) == 3)
+        assert [ack["seq"] for _, ack in session.puts] == [10, 17, 18]
+        assert rejected["clock"] == 6 and timer.t == pytest.approx(1.4)
+        # A tick of another instance (a restarted world) may start over: it is not refused.
+        tick(timer, 0.2, 1, "w2")
+        await spin()
+        assert rejected["clock"] == 6 and timer.t == pytest.approx(0.2)
+    finally:
+        task.cancel()
+
+
+async def test_a_realtime_tick_may_jump_ahead_but_never_back() -> None:
+    """In realtime ticks go out every 50 ms of wall time at any speed, so a step has no
+    upper bound; going back within one world run is still refused."""
+    timer, _, _ = fake_timer(max_skip=0.25)
+    tick(timer, 1.0, 1, mode="realtime")
+    tick(timer, 40.0, 2, mode="realtime")
+    assert timer.t == 40.0 and timer._rejections.counts["clock"] == 0
+    tick(timer, 39.0, 3, mode="realtime")
+    assert timer.t == 40.0 and timer._rejections.counts["clock"] == 1

@@ -37,7 +37,8 @@ async def test_keys_start_page_and_stop_the_robot(world_factory) -> None:
     world: RunningWorld = await world_factory(EMPTY)
     c = world.client()
     lcd = Watch(c, world.keys.lcd(RID))
-    launch = RecordingLauncher(port=world.port, world_name=world.keys.world)
+    # The world runs in this process, an insecure peer on `port`: a plain-TCP launch.
+    launch = RecordingLauncher(port=world.port, world_name=world.keys.world, secure=False)
     try:
         await launch.start_robot(RID, ["--pose", "1.0,1.0,0"])  # no --autostart
         await poll(lambda: RID in world.sim.robots, every=0.02)

@@ -13,7 +13,7 @@ import zenoh
 from robotics import link
 from robotics.errors import WorldUnavailable
 from robotics.runtime import RobotOptions, open_devices
-from tests.helpers import ReplyError, RobotClient, ask_json
+from tests.helpers import ReplyError, RobotClient, Watch, ask_json
 from tests.robotics.conftest import RobotFactory
 from tests.robotics.support import EMPTY, WAIT_S, poll, unique_world
 from world import checkpoint, net
@@ -28,7 +28,7 @@ async def test_devices_fail_fast_while_the_world_is_gone_then_reclaim_the_body(
     d = await robot_factory(world, 3, (1.0, 1.0, 0.0))
     await d.drive.straight(0.1, 0.2)
     await d.drive.wait()
-    secret = d.link.secret
+    claim, instance = d.link.claim, d.link.instance
     path = tmp_path / "ck.json"
     c = world.client()
     await world.admin(c, "checkpoint", path=str(path))
@@ -50,7 +50,9 @@ async def test_devices_fail_fast_while_the_world_is_gone_then_reclaim_the_body(
     async with asyncio.timeout(WAIT_S):
         await d.link.world_up.wait()
         await d.link.registered.wait()
-    assert d.link.secret == secret, "the body was reclaimed, not taken over"
+    assert d.link.claim == claim, "the same process, the same claim"
+    assert d.link.instance == resumed.server.instance != instance
+    assert list(resumed.sim.robots) == [3], "the body was reclaimed, no second one made"
     assert resumed.sim.record(3).status == ALIVE
     pose = resumed.sim.arena.robot_pose(3)
     assert (pose.x, pose.y) == pytest.approx((saved_pose.x, saved_pose.y), abs=1e-6)
@@ -89,9 +91,14 @@ class SilentWorld:
         if self.registrations <= self.ignore:
             self.held.append(query)
             return
-        reply = {"ok": True, "secret": "s" * 32, "mode": "lockstep", "instance": "i"}
-        if self.registrations <= self.ignore + self.garble:
-            reply = {"ok": True, "secret": None, "mode": "sometimes"}
+        reply = {"ok": True, "mode": "lockstep", "instance": "i", "max_skip": 0.5}
+        garbled = self.registrations - self.ignore
+        if garbled <= self.garble:
+            # A bad clock mode, then a bad lockstep bound, then no instance, in turn.
+            bad: list[dict[str, object]] = [{"mode": "sometimes"}, {"max_skip": -1}, {}]
+            reply = {**reply, **bad[(garbled - 1) % 3]}
+            if garbled % 3 == 0:
+                del reply["instance"]
         query.reply(query.key_expr, dumps(reply))
         query.drop()
 
@@ -144,19 +151,22 @@ async def test_a_world_that_does_not_answer_in_time_is_unavailable_not_a_refusal
 
 
 async def test_a_garbled_registration_reply_is_asked_again_not_a_crash(silent_world) -> None:
-    world = silent_world(garble_registrations=2)
+    world = silent_world(garble_registrations=3)
     async with open_devices(robot_of(world)) as d:
         async with asyncio.timeout(WAIT_S):
             await d.link.world_up.wait()
             await d.link.register()
-        assert world.registrations == 3
-        assert (d.link.secret, d.link.mode, d.link.instance) == ("s" * 32, "lockstep", "i")
+        assert world.registrations == 4
+        assert (d.link.mode, d.link.instance, d.link.max_skip) == ("lockstep", "i", 0.5)
+        assert all("secret" not in r for r in world.requests), "a registration sends none"
 
 
 async def test_a_registration_repeated_after_a_lost_reply_gets_the_same_body(world) -> None:
-    """The world recognises the process by its claim until the robot knows its secret."""
+    """The world recognises the process by its claim: its registration reply was lost, it
+    asks again and gets the same body; another claim (or none) is another process."""
     c = world.client()
-    async with RobotClient(c, world.keys, 8) as robot:
+    events = Watch(c, world.keys.events)
+    async with RobotClient(c, world.keys, 8):
         async with asyncio.timeout(WAIT_S):
             while True:  # until the world has seen the token
                 try:
@@ -165,9 +175,10 @@ async def test_a_registration_repeated_after_a_lost_reply_gets_the_same_body(wor
                 except ReplyError as exc:
                     assert "no liveliness token" in exc.message
                     await asyncio.sleep(0.02)
-        robot.secret = first["secret"]
         again = await ask_json(c, world.keys.register(8), {"claim": "c" * 32})
-        assert again["secret"] == first["secret"], "the same body, the same secret"
+        assert again["ok"] and again["instance"] == first["instance"]
+        assert again["odometry"] == first["odometry"]
+        await events.wait_for(lambda e: e["event"] == "robot_reclaimed" and e.get("id") == 8)
         with pytest.raises(ReplyError, match="live in another process"):
             await ask_json(c, world.keys.register(8), {"claim": "d" * 32})
         with pytest.raises(ReplyError, match="live in another process"):
@@ -213,7 +224,7 @@ async def test_a_robot_that_missed_the_world_token_finds_it_by_lookup(
     the robot looks the token up while the world seems gone, and registers again."""
     world = await world_factory(EMPTY)
     d = await robot_factory(world, 3, (1.0, 1.0, 0.0))
-    secret = d.link.secret
+    instance = d.link.instance
     assert d.link._world_sub is not None
     d.link._world_sub.undeclare()  # no PUT of the world's token can come any more
     d.link.world_up.clear()
@@ -221,7 +232,8 @@ async def test_a_robot_that_missed_the_world_token_finds_it_by_lookup(
     async with asyncio.timeout(WAIT_S):
         await d.link.world_up.wait()
         await d.link.registered.wait()
-    assert d.link.secret == secret
+    assert d.link.instance == instance == world.server.instance
+    assert list(world.sim.robots) == [3] and world.sim.record(3).status == ALIVE
     await d.drive.state()
 
 

@@ -15,12 +15,13 @@ from hypothesis import strategies as st
 
 from robotics.telemetry import MAX_RATE_HZ, Detection, Telemetry
 from tests import helpers
-from tests.helpers import RobotClient, ask, ask_json
+from tests.helpers import RobotClient, Watch, ask, ask_json, assert_steady
 from viewer import parse
 from viewer.commands import Command, parse_command
 from viewer.errors import BadRequest
 from viewer.frames import own_to_arena
-from viewer.sources import Source, View, reply
+from viewer.live import AdminError, LiveFeed
+from viewer.sources import LiveSource, LiveView, Source, View, reply
 from viewer.state import SERIES_LIMIT, LiveState, Series, robot_views
 from viewer.web import serving
 from world.errors import PayloadError, WorldError
@@ -274,7 +275,7 @@ async def test_the_camera_view_returns_frames_the_robot_took(world: Any) -> None
     view = world.keys.camera_view(4)
 
     async def shot() -> tuple[float, bytes]:
-        sample = await ask(client, world.keys.sensor(4, "camera"), {"secret": robot.secret})
+        sample = await ask(client, world.keys.sensor(4, "camera"), {})
         return json.loads(sample.attachment.to_bytes())["t"], sample.payload.to_bytes()
 
     async def seen(payload: dict[str, Any]) -> tuple[float, bytes]:
@@ -300,3 +301,32 @@ async def test_the_camera_view_returns_frames_the_robot_took(world: Any) -> None
         assert status["rejected_total"] == 0  # "no frame yet" is not bad input
         with pytest.raises(helpers.ReplyError):
             await seen({"pad": "x" * 300})
+
+
+# world controls: who may is the router's policy; a read-only page offers none -------------------
+async def test_a_live_page_controls_the_world_unless_read_only(world: Any) -> None:
+    """`swarm-view` sends admin requests and key presses with no token in them (the router
+    decides what gets through); `--read-only` makes the page offer no controls at all."""
+    client = world.client()
+    keys = Watch(client, world.keys.key(4))
+    controls = LiveView(LiveFeed(client, world.keys, LiveState()))
+    assert LiveSource(controls.feed).hello()["admin"] is True
+    paused = await controls.command(Command("pause"))
+    assert paused["ok"], paused
+    await helpers.wait_until(lambda: world.server.status()["paused"])
+    assert (await controls.command(Command("resume")))["ok"]
+    await helpers.wait_until(lambda: not world.server.status()["paused"])
+    assert (await controls.command(Command("key", robot_id=4, key=1)))["ok"]
+    assert await keys.wait_for(lambda m: m.get("key") == 1) == {"key": 1}
+
+    read_only = LiveView(LiveFeed(client, world.keys, LiveState(), admin=False))
+    assert LiveSource(read_only.feed).hello()["admin"] is False
+    for cmd in (Command("pause"), Command("speed", value=2.0), Command("key", robot_id=4, key=1)):
+        refused = await read_only.command(cmd)
+        assert not refused["ok"] and "read-only" in refused["message"], refused
+    with pytest.raises(AdminError, match="read-only"):
+        await read_only.feed.admin("resume")
+    assert "t" in await read_only.feed.admin("status"), "status is for every page"
+    await assert_steady(lambda: (world.server.status()["paused"], world.server.speed))
+    assert not world.server.status()["paused"] and world.server.speed == 1.0
+    assert len(keys.messages) == 1, "no key pressed by the read-only page"

@@ -4,6 +4,11 @@ One world serves the whole module: it runs on an event loop in a background thre
 (synchronous) Hypothesis test hands each example's async work to that loop.  The world must
 turn every bad input into an error reply or a counted rejection, never into an unexpected
 exception, and its clock, its robots and its admin interface must keep working.
+
+No payload carries a credential any more (who may send on which key is the router's
+access policy, tests/security; an in-process world has no router): the fuzzer may drive
+both robots and call every admin operation, but it never learns the bystander's `claim`,
+so it must never take the bystander's body, while the victim's claim is in its strategies.
 """
 
 from __future__ import annotations
@@ -23,23 +28,24 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from tests import helpers
-from tests.helpers import ADMIN_TOKEN, WAIT_S, RobotClient, RunningWorld, Watch
+from tests.helpers import WAIT_S, ReplyError, RobotClient, RunningWorld, Watch
 from world import net, scenario
+from world.errors import PayloadError
 from world.model import NoiseModel
-from world.protocol import ADMIN_OPS, MAX_ADMIN_BYTES, MAX_COMMAND_BYTES, SENSORS
+from world.protocol import ADMIN_OPS, MAX_ADMIN_BYTES, MAX_COMMAND_BYTES, SENSORS, loads
 from world.sim import ALIVE
 
 T = TypeVar("T")
 BYSTANDER, VICTIM, NEWCOMER = 1, 2, 77
-"""The bystander's secret never reaches the fuzzer; the victim's does, with garbage fields."""
+"""The bystander's claim never reaches the fuzzer; the victim's does, with garbage fields."""
 LISTENERS = ("register", "drive", "sensor", "admin", "ack", "liveliness")
 
 
 class Sentinel(str):
-    """Stands for a credential the strategies cannot know; replaced when the message is sent."""
+    """Stands for a value the strategies cannot know; replaced when the message is sent."""
 
 
-VALID_SECRET, VALID_TOKEN = Sentinel("<victim secret>"), Sentinel("<admin token>")
+VICTIM_CLAIM = Sentinel("<victim claim>")
 
 
 # the background world -----------------------------------------------------------------------
@@ -148,12 +154,14 @@ numbers = st.one_of(
     st.sampled_from([0, -1, 1e3, 1e4, -1e309, 10**400]),
     junk,
 )
-secrets_ = st.one_of(st.sampled_from([VALID_SECRET, "", "0" * 32, "é" * 40, "\ud800"]), junk)
+claims = st.one_of(
+    st.sampled_from([VICTIM_CLAIM, "", "0" * 32, "é" * 40, "\ud800" * 16, "x" * 15, "c" * 129]),
+    junk,
+)
 fields = st.fixed_dictionaries(
     {},
     optional={
-        "secret": secrets_,
-        "token": st.one_of(st.sampled_from([VALID_TOKEN, "", "wrong", "é"]), junk),
+        "claim": claims,
         "cmd": st.one_of(
             st.sampled_from(["speed", "straight", "turn", "curve", "stop", "state", "set_pose"]),
             junk,
@@ -169,6 +177,7 @@ fields = st.fixed_dictionaries(
         "seq": st.one_of(st.integers(-(2**70), 2**70), junk),
         "next_t": numbers,
         "seed": numbers,
+        "t": numbers,
         "path": junk,
     },
 ).flatmap(
@@ -177,7 +186,7 @@ fields = st.fixed_dictionaries(
 
 
 def big(limit: int) -> bytes:
-    return b'{"secret":"' + b"x" * (limit + 1) + b'"}'
+    return b'{"claim":"' + b"x" * (limit + 1) + b'"}'
 
 
 raw_payloads = st.one_of(
@@ -190,13 +199,14 @@ raw_payloads = st.one_of(
             b"[]",
             b'"str"',
             b"NaN",
-            b'{"secret": NaN}',
-            b'{"secret": "\xff\xfe"}',
+            b'{"claim": NaN}',
+            b'{"claim": "\xff\xfe"}',
             b'{"v": Infinity, "w": -Infinity}',
             b'{"next_t": 1e400}',
             b'{"seq": ' + b"9" * 4000 + b"}",
-            b'{"seed": ' + b"1" * 5000 + b', "token": "x"}',
-            b'{"next_t": 1' + b"0" * 400 + b', "secret": "x", "seq": 1}',
+            b'{"seed": ' + b"1" * 5000 + b', "cubes": 1}',
+            b'{"next_t": 1' + b"0" * 400 + b', "claim": "x", "seq": 1}',
+            b'{"t": 1e400}',
             b"[" * 2000 + b"]" * 2000,
             b'{"a":' * 1300 + b"1" + b"}" * 1300,
             b"[" * 200_000,
@@ -223,10 +233,8 @@ messages = st.tuples(targets, payloads)
 
 # sending ------------------------------------------------------------------------------------
 def resolve(obj: Any, env: Env) -> Any:
-    if obj is VALID_SECRET:
-        return env.victim.secret
-    if obj is VALID_TOKEN:
-        return ADMIN_TOKEN
+    if obj is VICTIM_CLAIM:
+        return env.victim.claim
     if isinstance(obj, dict):
         return {k: resolve(v, env) for k, v in obj.items()}
     if isinstance(obj, list):
@@ -253,22 +261,30 @@ def key_for(env: Env, kind: str, rid: Any, name: str | None) -> str:
     return {"register": k.register, "drive": k.drive, "ack": k.ack, "token": k.alive}[kind](rid)
 
 
-def is_safe_admin(op: str, payload: Any) -> bool:
-    """Keep operator-only work bounded: with the real token, no reset (it may try to place
-    2000 cubes, seconds of work), no checkpoint or snapshot files, no pause."""
-    if not isinstance(payload, dict) or payload.get("token") is not VALID_TOKEN:
-        return True
-    return op in ("status", "speed", "add_cubes", "remove_cubes", "resume")
+def is_safe_admin(op: str, payload: bytes | None) -> bool:
+    """Keep operator work bounded, now that every admin request is acted on: no checkpoint
+    or snapshot with a path (it would write that file), no reset with a cube count (it may
+    try to place 2000, seconds of work).  Every other operation, pause and pause_at too,
+    goes through; `still_correct` undoes them."""
+    try:
+        msg = loads(payload or b"{}", MAX_ADMIN_BYTES)
+    except PayloadError:
+        return True  # refused before any operation looks at it
+    if op in ("checkpoint", "snapshot"):
+        return "path" not in msg
+    if op == "reset":
+        return "cubes" not in msg
+    return True
 
 
 async def throw(env: Env, batch: list[Any]) -> None:
     tokens = []
     for (kind, rid, name), spec in batch:
-        if kind == "admin" and not is_safe_admin(str(name), spec[1]):
+        payload = encode(spec, env)
+        if kind == "admin" and not is_safe_admin(str(name), payload):
             continue
         try:
             key = key_for(env, kind, rid, name)
-            payload = encode(spec, env)
             if kind == "token":
                 tokens.append(env.fuzzer.liveliness().declare_token(key))
             elif kind == "ack":
@@ -287,7 +303,7 @@ async def throw(env: Env, batch: list[Any]) -> None:
 
 async def answers_status(env: Env) -> dict[str, Any]:
     assert not env.world.task.done(), "the world loop has ended"
-    return await env.world.admin(env.fuzzer, "status", token=None)
+    return await env.world.admin(env.fuzzer, "status")
 
 
 # the test -----------------------------------------------------------------------------------
@@ -298,22 +314,29 @@ def _json(body: Any) -> tuple[str, Any, bool]:
 REGRESSIONS: list[list[Any]] = [
     # A look-alike key for a live robot: its token must not count as robot 2's.
     [(("token", " 2", None), _json({})), (("token", "02", None), _json({}))],
-    # Non-ASCII secrets and tokens (hmac.compare_digest raises TypeError on such str).
-    [(("drive", VICTIM, None), _json({"secret": "é" * 40, "cmd": "stop"}))],
-    [(("sensor", BYSTANDER, "psd"), _json({"secret": "\ud800"}))],
-    [(("sensor", BYSTANDER, "psd"), ("json", {"secret": "\ud800"}, False))],  # bad UTF-8
-    [(("ack", VICTIM, None), _json({"secret": "é", "seq": 1}))],
-    [(("admin", None, "pause"), _json({"token": "é"}))],
+    # Non-ASCII claims, for a live id of another process and for the victim's own.
+    [(("register", BYSTANDER, None), _json({"claim": "é" * 40}))],
+    [(("register", VICTIM, None), _json({"claim": "\ud800" * 16, "pose": [1, 1, 0]}))],
+    [(("register", BYSTANDER, None), ("json", {"claim": "\ud800" * 16}, False))],  # bad UTF-8
+    [(("register", VICTIM, None), _json({"claim": VICTIM_CLAIM, "pose": [10**400, 1, 1]}))],
+    [(("register", VICTIM, None), _json({"claim": VICTIM_CLAIM, "x": "é"}))],  # its own again
+    [(("sensor", BYSTANDER, "psd"), ("json", {"x": "\ud800"}, False))],
+    [(("ack", VICTIM, None), _json({"seq": "é"}))],
+    [(("admin", None, "pause_at"), _json({"t": "é"}))],
     # Integers beyond the float range (float() raises OverflowError).
-    [(("drive", VICTIM, None), _json({"secret": VALID_SECRET, "cmd": "speed", "v": 10**400}))],
-    [(("ack", VICTIM, None), _json({"secret": VALID_SECRET, "seq": 1, "next_t": 10**400}))],
+    [(("drive", VICTIM, None), _json({"cmd": "speed", "v": 10**400}))],
+    [(("ack", VICTIM, None), _json({"seq": 1, "next_t": 10**400}))],
     [(("register", 5, None), _json({"pose": [10**400, 1, 1]}))],
     # More digits than int() converts (ValueError), possible within the admin limit.
     [(("admin", None, "status"), ("raw", b'{"a": ' + b"1" * 5000 + b"}", False))],
     # Bare NaN / Infinity tokens and their string spellings.
-    [(("drive", VICTIM, None), ("raw", b'{"secret": "x", "cmd": "speed", "v": NaN}', False))],
-    [(("drive", VICTIM, None), _json({"secret": VALID_SECRET, "cmd": "speed", "v": "NaN"}))],
-    [(("admin", None, "speed"), _json({"token": VALID_TOKEN, "speed": float("inf")}))],
+    [(("drive", BYSTANDER, None), ("raw", b'{"cmd": "speed", "v": NaN}', False))],
+    [(("drive", VICTIM, None), _json({"cmd": "speed", "v": "NaN"}))],
+    [(("admin", None, "speed"), _json({"speed": float("inf")}))],
+    [(("admin", None, "pause_at"), _json({"t": float("inf")}))],
+    # Operations that act, each undone by still_correct.
+    [(("admin", None, "pause"), _json({})), (("admin", None, "pause_at"), _json({"t": 1e9}))],
+    [(("admin", None, "reset"), _json({"seed": 7})), (("admin", None, "checkpoint"), _json({}))],
 ]
 
 
@@ -348,7 +371,9 @@ async def still_correct(env: Env) -> None:
     world, c = env.world, env.fuzzer
     status = await answers_status(env)
     assert status["rejected_total"] > env.baseline
-    # Undo what operator-level garbage may have changed.
+    # Undo what operator-level garbage may have changed: a pause_at still pending is met
+    # at once by one in the past, then the clock resumes.
+    await world.admin(c, "pause_at", t=0.0)
     await world.admin(c, "resume")
     await world.admin(c, "speed", speed=1.0)
     await world.admin(c, "remove_cubes", indices=list(range(status["cubes"])))
@@ -358,11 +383,15 @@ async def still_correct(env: Env) -> None:
     for listener in LISTENERS:
         assert m["rejected"].get(listener, 0) > 0, (listener, m["rejected"])
 
-    # The robots the fuzzer could not authenticate as are untouched and still obey.
-    bystander = world.sim.record(BYSTANDER)
-    assert bystander.status == ALIVE and bystander.secret == env.bystander.secret
+    # Both robots still hold their bodies and obey.  No fuzzed registration took the
+    # bystander's: its own claim still re-registers it, and a different one is refused.
+    assert world.sim.record(BYSTANDER).status == ALIVE
+    assert (await env.bystander.register(retry=False))["ok"]
+    with pytest.raises(ReplyError, match="live in another process"):
+        await RobotClient(c, world.keys, BYSTANDER).register(retry=False)
     assert (await env.bystander.drive("stop"))["v"] == 0.0
     assert world.sim.record(VICTIM).status == ALIVE
+    assert (await env.victim.register(retry=False))["ok"]
 
     # A newcomer registers where the world finds room, its clock advances in lockstep and it
     # obeys.  It turns on the spot: whatever bodies the fuzzer left around cannot block that.

@@ -44,7 +44,7 @@ BRAKING_M = 0.005
 """An inert body coasts to rest on floor friction: v^2 / (2 mu g) = 2.5 mm from 0.2 m/s."""
 
 ROBOT = r"""
-import asyncio, json, sys
+import asyncio, json, secrets, sys
 from world import net
 from world.protocol import Keys, dumps
 
@@ -54,15 +54,15 @@ async def main(port: int, world: str, rid: int, x: float, y: float, v: float, w:
     keys = Keys(world)
     token = session.liveliness().declare_token(keys.alive(rid))
     ack = session.declare_publisher(keys.ack(rid))
-    state = {"secret": None, "clock": None, "acked": -1}
+    state = {"registered": False, "clock": None, "acked": -1}
 
     def send_ack() -> None:
         clock = state["clock"]
-        if state["secret"] and clock and clock["seq"] != state["acked"]:
+        if state["registered"] and clock and clock["seq"] != state["acked"]:
             state["acked"] = clock["seq"]
             # A robot that wakes every 50 ms: the world does not race ahead of the test.
             next_t = clock["t"] + 0.05
-            ack.put(dumps({"secret": state["secret"], "seq": clock["seq"], "next_t": next_t}))
+            ack.put(dumps({"seq": clock["seq"], "next_t": next_t}))
 
     def on_clock(sample) -> None:
         state["clock"] = json.loads(sample.payload.to_bytes())
@@ -77,10 +77,10 @@ async def main(port: int, world: str, rid: int, x: float, y: float, v: float, w:
                 return json.loads(replies[0].ok.payload.to_bytes())
             await asyncio.sleep(0.02)
 
-    reply = await ask(keys.register(rid), {"pose": [x, y, 0.0]})
-    state["secret"] = reply["secret"]
+    await ask(keys.register(rid), {"claim": secrets.token_hex(16), "pose": [x, y, 0.0]})
+    state["registered"] = True
     send_ack()
-    await ask(keys.drive(rid), {"secret": state["secret"], "cmd": "speed", "v": v, "w": w})
+    await ask(keys.drive(rid), {"cmd": "speed", "v": v, "w": w})
     print("ready", flush=True)
     await asyncio.Event().wait()
 
@@ -248,7 +248,7 @@ async def test_kill_9_makes_the_body_inert_within_100ms(
         detection, event = await kill_and_time(victim, deaths, world, 1)
         mark = len(truth.messages)
         check_detection("robot 1", detection)
-        status = await world.admin(c, "status", token=None)
+        status = await world.admin(c, "status")
         assert {"id": 1, "status": INERT, "token": False} in status["robots"]
 
         # The dead body stays where it died (after braking), the survivor keeps driving.

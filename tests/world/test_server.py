@@ -1,5 +1,9 @@
 """The world server over Zenoh on loopback: registration, drive, trust, admin, lockstep,
-checkpoint and resume.  Every world runs in-process, on the test's event loop."""
+checkpoint and resume.  Every world runs in-process, on the test's event loop.
+
+Who may send on a robot's keys or call admin operations is the router's access policy
+(world/security.py; tests/security), not a secret in the payload: an in-process world has
+no router, so these tests check what the world itself still refuses."""
 
 from __future__ import annotations
 
@@ -13,7 +17,6 @@ from typing import Any
 import pytest
 
 from tests.helpers import (
-    ADMIN_TOKEN,
     ReplyError,
     RobotClient,
     RunningWorld,
@@ -41,14 +44,16 @@ async def test_registered_body_appears_in_truth(world: RunningWorld) -> None:
     truth, events = Watch(c, world.keys.truth), Watch(c, world.keys.events)
     async with RobotClient(c, world.keys, 3) as robot:
         reply = await robot.register(pose=[0.5, 0.6, 0.25])
-        assert reply["ok"] and reply["id"] == 3 and len(reply["secret"]) >= 16
-        assert reply["mode"] == "lockstep"
+        assert reply["ok"] and reply["id"] == 3 and "secret" not in reply
+        assert reply["mode"] == "lockstep" and reply["instance"] == world.server.instance
+        # Robots bound the lockstep clock's step by it (robotics/timer.py `_plausible`).
+        assert reply["max_skip"] == world.server.config.max_skip
         msg = await truth.wait_for(lambda m: robot_in(m, 3) is not None)
         body = robot_in(msg, 3)
         assert body is not None and body["status"] == ALIVE
         assert body["pose"] == pytest.approx([0.5, 0.6, 0.25], abs=1e-6)
         await events.wait_for(lambda e: e["event"] == "robot_joined" and e.get("id") == 3)
-        status = await world.admin(c, "status", token=None)
+        status = await world.admin(c, "status")
         assert {"id": 3, "status": ALIVE, "token": True} in status["robots"]
 
 
@@ -83,52 +88,117 @@ async def test_drive_straight_in_lockstep_moves_the_body_within_1cm(
         assert frame.shape == (60, 80, 3)
 
 
-async def test_wrong_secret_is_refused(world_factory: WorldFactory) -> None:
+async def test_requests_no_live_body_can_answer_are_refused(world_factory: WorldFactory) -> None:
+    """Unknown ids, malformed requests and acks, and the inert body of a process that is
+    gone: each is an error reply or a counted rejection, and moves nothing."""
     world = await world_factory(EMPTY)
     c = world.client()
     async with RobotClient(c, world.keys, 1) as robot:
         await robot.register(pose=[0.5, 1.0, 0.0])
         rejected = world.server.rejections.total
-        wrong = {"secret": "0" * 32}
         with pytest.raises(ReplyError) as err:
-            await ask_json(c, world.keys.drive(1), {**wrong, "cmd": "speed", "v": 0.3, "w": 0.0})
-        assert err.value.error == "AuthError"
+            await ask_json(c, world.keys.drive(2), {"cmd": "speed", "v": 0.3, "w": 0.0})
+        assert err.value.error == "UnknownRobotError"  # no such body
         for name in ("psd", "camera", "odometry", "state"):
-            with pytest.raises(ReplyError, match="AuthError"):
-                await ask_json(c, world.keys.sensor(1, name), wrong)
+            with pytest.raises(ReplyError, match="UnknownRobotError"):
+                await ask_json(c, world.keys.sensor(2, name), {})
         with pytest.raises(ReplyError, match="PayloadError"):
-            await ask_json(c, world.keys.drive(1), {"cmd": "stop"})  # no secret at all
-        with pytest.raises(ReplyError, match="UnknownRobotError"):
-            await ask_json(c, world.keys.drive(2), {**wrong, "cmd": "stop"})  # no such body
-        # A forged ack is counted as a rejection and does not stand in for the robot.
-        c.put(world.keys.ack(1), dumps({**wrong, "seq": world.server.seq}))
-        await wait_until(lambda: world.server.rejections.total >= rejected + 8)
-        assert world.server.rejections.counts["ack"] == 1
+            await ask_json(c, world.keys.drive(1), {})  # no cmd at all
+        with pytest.raises(ReplyError, match="PayloadError"):
+            await ask_json(c, world.keys.drive(1), {"cmd": "fly", "v": 0.3})
+        # Acks of a body that does not exist, or without a round, are counted as rejections.
+        c.put(world.keys.ack(2), dumps({"seq": world.server.seq}))
+        c.put(world.keys.ack(1), dumps({"next_t": None}))
+        await wait_until(lambda: world.server.rejections.total >= rejected + 9)
+        assert world.server.rejections.counts["ack"] == 2
+        assert 2 not in world.sim.robots
         state = await robot.drive("state")
         assert state["v"] == 0.0 and state["pose"] == [0.0, 0.0, 0.0]
         assert world.sim.arena.robot_pose(1).x == pytest.approx(0.5, abs=1e-9)
+        # The process is gone (its token with it): nobody drives or reads its inert body.
+        robot.drop_token()
+        await wait_until(lambda: world.sim.record(1).status == INERT)
+        with pytest.raises(ReplyError, match="AuthError"):
+            await ask_json(c, world.keys.drive(1), {"cmd": "speed", "v": 0.3, "w": 0.0})
+        with pytest.raises(ReplyError, match="AuthError"):
+            await ask_json(c, world.keys.sensor(1, "psd"), {})
+        assert world.sim.record(1).status == INERT
+        assert world.sim.record(1).controller.v_target == 0.0
 
 
-async def test_second_registration_of_a_live_id_without_the_secret_is_refused(
-    world: RunningWorld,
-) -> None:
+async def test_a_second_process_cannot_register_a_live_id(world: RunningWorld) -> None:
+    """A live body is re-registered only by the process that holds it, known by the claim
+    it sent (its reply was lost); a second process started with the same id is refused,
+    whatever claim it sends."""
     owner_session, intruder_session = world.client(), world.client()
+    events = Watch(owner_session, world.keys.events)
     async with (
         RobotClient(owner_session, world.keys, 2) as owner,
         RobotClient(intruder_session, world.keys, 2) as intruder,
     ):
-        first = await owner.register()
-        for secret in (None, "", "not-the-secret"):
-            with pytest.raises(ReplyError, match="live in another process"):
-                await intruder.register(secret=secret, retry=False)
-        assert intruder.secret is None
+        await owner.register(pose=[0.4, 0.4, 0.0])
+        pose = world.sim.arena.robot_pose(2).as_list()
+        for claim in (None, "", owner.claim[:15], owner.claim + "x", owner.claim.upper() + "!"):
+            with pytest.raises(ReplyError, match="live in another process") as err:
+                await intruder.register(claim=claim, retry=False)
+            assert err.value.error == "AuthError"
+        assert not intruder.registered
         assert (await owner.drive("state"))["done"]
-        assert world.sim.record(2).secret == first["secret"]
+        # The refusals changed nothing: the owner still holds the id and asks again.
+        again = await owner.register(retry=False)
+        assert again["ok"] and again["instance"] == world.server.instance
+        await events.wait_for(lambda e: e["event"] == "robot_reclaimed" and e.get("id") == 2)
+        assert world.sim.record(2).status == ALIVE
+        assert world.sim.arena.robot_pose(2).as_list() == pytest.approx(pose, abs=1e-9)
+        assert not [e for e in events.messages if e["event"] == "robot_joined" and e.get("id") != 2]
+
+
+async def test_a_claim_too_short_to_tell_processes_apart_holds_nothing(
+    world: RunningWorld,
+) -> None:
+    """A process that sent no claim (or one under 16 characters) cannot be told from
+    another: while its body is live, nobody registers the id again, not even with its claim."""
+    c = world.client()
+    async with RobotClient(c, world.keys, 4) as robot:
+        await robot.register(claim="short")
+        for claim in ("short", ""):
+            with pytest.raises(ReplyError, match="live in another process"):
+                await robot.register(claim=claim, retry=False)
+        assert world.sim.record(4).status == ALIVE
+
+
+async def test_an_inert_body_is_reclaimed_by_the_next_registration(world: RunningWorld) -> None:
+    """When its process is gone, the body is the id's again: the next process to register
+    it (a restart, with a new claim) gets the same body; the old claim then holds nothing."""
+    c = world.client()
+    events = Watch(c, world.keys.events)
+    async with RobotClient(c, world.keys, 3) as old:
+        await old.register(pose=[1.5, 0.5, 1.0])
+        old.drop_token()
+        await events.wait_for(lambda e: e["event"] == "robot_dead" and e.get("id") == 3)
+        assert world.sim.record(3).status == INERT
+        odometry = world.sim.odometry(3)
+        async with RobotClient(world.client(), world.keys, 3) as new:
+            reply = await new.register(pose=[0.3, 0.3, 0.0], retry=True)
+            assert reply["ok"] and reply["odometry"] == pytest.approx(list(odometry))
+            await events.wait_for(lambda e: e["event"] == "robot_reclaimed" and e.get("id") == 3)
+            assert world.sim.record(3).status == ALIVE
+            # The same body, where it stood: a reclaim ignores the requested pose.
+            pose = world.sim.arena.robot_pose(3)
+            assert (pose.x, pose.y, pose.theta) == pytest.approx((1.5, 0.5, 1.0), abs=1e-6)
+            assert (await new.drive("state"))["done"]
+            # The old process, back with its token and claim, finds the body live again.
+            old.start()
+            await wait_until(lambda: 3 in world.server.live_tokens)
+            with pytest.raises(ReplyError, match="live in another process"):
+                await old.register(retry=False)
+        joined = [e for e in events.messages if e["event"] == "robot_joined" and e.get("id") == 3]
+        assert len(joined) == 1, "one body, never a second"
 
 
 async def test_registration_needs_a_liveliness_token(world: RunningWorld) -> None:
     c = world.client()
-    await world.admin(c, "status", token=None)  # the world's queryables are known here
+    await world.admin(c, "status")  # the world's queryables are known here
     with pytest.raises(ReplyError, match="no liveliness token"):
         await ask_json(c, world.keys.register(7), {})
     assert 7 not in world.sim.robots
@@ -146,7 +216,7 @@ async def test_a_look_alike_key_does_not_alias_a_live_robot(world: RunningWorld)
             with pytest.raises(ReplyError, match="PayloadError"):
                 await ask_json(evil, world.keys.register(alias), {})
             with pytest.raises(ReplyError, match="PayloadError"):
-                await ask_json(evil, world.keys.sensor(alias, "psd"), {"secret": "x"})
+                await ask_json(evil, world.keys.sensor(alias, "psd"), {})
         await wait_until(lambda: world.server.rejections.counts["liveliness"] >= rejected + 10)
         assert world.sim.record(1).status == ALIVE
         assert (await robot.drive("state"))["done"]
@@ -155,14 +225,18 @@ async def test_a_look_alike_key_does_not_alias_a_live_robot(world: RunningWorld)
 @pytest.mark.parametrize(
     ("key", "payload", "error"),
     [
-        ("drive", {"secret": "\u00e9" * 32, "cmd": "stop"}, "AuthError"),
-        ("sensor", {"secret": "\ud800"}, "AuthError"),
-        ("admin", {"token": "\u00e9"}, "AuthError"),
-        ("drive", {"secret": "OWN", "cmd": "speed", "v": 10**400, "w": 0}, "PayloadError"),
-        ("drive", {"secret": "OWN", "cmd": "speed", "v": "NaN", "w": 0}, "PayloadError"),
-        ("drive", b'{"secret": "x", "cmd": "speed", "v": NaN, "w": 0}', "PayloadError"),
-        ("admin", b'{"token": "x", "seed": ' + b"1" * 5000 + b"}", "PayloadError"),
+        # Non-ASCII and lone-surrogate claims for a live id are refused, never a crash.
+        ("register", {"claim": "\u00e9" * 32}, "AuthError"),
+        ("register", {"claim": "\ud800" * 16}, "AuthError"),
+        ("register", {"claim": 12345678901234567890}, "PayloadError"),
+        ("register", {"claim": "c" * 129}, "PayloadError"),
+        ("drive", {"cmd": "speed", "v": 10**400, "w": 0}, "PayloadError"),
+        ("drive", {"cmd": "speed", "v": "NaN", "w": 0}, "PayloadError"),
+        ("drive", b'{"cmd": "speed", "v": NaN, "w": 0}', "PayloadError"),
+        ("admin", {"seed": "\u00e9"}, "PayloadError"),
+        ("admin", b'{"seed": ' + b"1" * 5000 + b"}", "PayloadError"),
         ("sensor", b"\xff\xfe{}", "PayloadError"),
+        ("sensor", b"[]", "PayloadError"),
     ],
 )
 async def test_malformed_input_is_an_error_reply_not_an_internal_error(
@@ -175,9 +249,8 @@ async def test_malformed_input_is_an_error_reply_not_an_internal_error(
     c = world.client()
     async with RobotClient(c, world.keys, 1) as robot:
         await robot.register()
-        if isinstance(payload, dict) and payload.get("secret") == "OWN":
-            payload = {**payload, "secret": robot.secret}
         target = {
+            "register": world.keys.register(1),
             "drive": world.keys.drive(1),
             "sensor": world.keys.sensor(1, "odometry"),
             "admin": world.keys.admin("reset"),
@@ -188,44 +261,55 @@ async def test_malformed_input_is_an_error_reply_not_an_internal_error(
         assert err.value.error == error, err.value.message
         assert world.server.rejections.total == rejected + 1
         # An ack carrying the same garbage is counted too, and nothing escapes into the loop.
-        ack = dumps({"secret": "\u00e9", "seq": 1}) if key != "drive" else b'{"next_t": 1e400}'
+        ack = dumps({"seq": "\u00e9"}) if key != "drive" else b'{"next_t": 1e400, "seq": 1}'
         c.put(world.keys.ack(1), ack)
         await wait_until(lambda: world.server.rejections.counts["ack"] >= 1)
+        assert world.sim.record(1).status == ALIVE
     assert not [r for r in caplog.records if r.levelno >= logging.ERROR]
 
 
-ADMIN_OPS_WITH_ARGS: list[tuple[str, dict[str, Any]]] = [
-    ("pause", {}),
-    ("pause_at", {"t": 1.0}),
-    ("resume", {}),
-    ("speed", {"speed": 2.0}),
-    ("add_cubes", {"poses": [[1.0, 1.0, 0.0]]}),
-    ("remove_cubes", {"indices": [0]}),
-    ("reset", {"seed": 3}),
-    ("checkpoint", {"path": "PLACEHOLDER"}),
-    ("snapshot", {"path": "PLACEHOLDER"}),
+BAD_ADMIN_OPS: list[tuple[str, dict[str, Any]]] = [
+    ("pause_at", {}),
+    ("pause_at", {"t": -1.0}),
+    ("pause_at", {"t": "soon"}),
+    ("speed", {}),
+    ("speed", {"speed": 0.0}),
+    ("speed", {"speed": "fast"}),
+    ("add_cubes", {}),
+    ("add_cubes", {"poses": [[1.0, 1.0, 0.0], [5.0, 5.0, 0.0]]}),  # one outside: none added
+    ("remove_cubes", {"indices": [0, 99]}),  # one out of range: none removed
+    ("remove_cubes", {"indices": [True]}),
+    ("reset", {}),
+    ("reset", {"seed": -1}),
+    ("reset", {"seed": 3, "cubes": 5000}),
+    ("checkpoint", {}),  # no path given and none configured
+    ("checkpoint", {"path": 7}),
+    ("snapshot", {}),
+    ("snapshot", {"path": ["x"]}),
+    ("explode", {}),
 ]
 
 
-async def test_admin_without_the_token_is_refused(world: RunningWorld, tmp_path: Path) -> None:
+async def test_admin_operations_with_bad_fields_change_nothing(
+    world: RunningWorld, tmp_path: Path
+) -> None:
+    """Who may call admin operations is the router's policy (tests/security); the world
+    validates every field before it acts, so a bad request is refused whole."""
     c = world.client()
     before = world.sim.truth()
-    for op, args in ADMIN_OPS_WITH_ARGS:
-        args = {
-            k: str(tmp_path / f"{op}.out") if v == "PLACEHOLDER" else v for k, v in args.items()
-        }
-        for token in (None, "", "wrong", ADMIN_TOKEN + "x", ADMIN_TOKEN.upper()):
-            with pytest.raises(ReplyError) as err:
-                await world.admin(c, op, token=token, **args)
-            assert err.value.error == "AuthError", (op, token)
+    rejected = world.server.rejections.total
+    for op, args in BAD_ADMIN_OPS:
+        with pytest.raises(ReplyError) as err:
+            await world.admin(c, op, **args)
+        assert err.value.error == "PayloadError", (op, args, err.value.message)
     assert world.sim.truth()["cubes"] == before["cubes"]
     assert not any(tmp_path.iterdir()), "nothing was written"
-    status = await world.admin(c, "status", token=None)
+    status = await world.admin(c, "status")
     assert not status["paused"] and status["speed"] == 1.0
-    assert status["rejected_total"] >= 5 * len(ADMIN_OPS_WITH_ARGS)
+    assert status["rejected_total"] == rejected + len(BAD_ADMIN_OPS)
 
 
-async def test_admin_with_the_token_works(world: RunningWorld, tmp_path: Path) -> None:
+async def test_admin_operations_work(world: RunningWorld, tmp_path: Path) -> None:
     c = world.client()
     truth = Watch(c, world.keys.truth)
     clock = Watch(c, world.keys.clock)
@@ -414,9 +498,7 @@ async def test_next_t_makes_the_world_skip_ahead_in_one_round(
             assert by_seq[seq + 1] - by_seq[seq] == pytest.approx(expected_jump, abs=1e-6)
 
 
-async def test_checkpoint_load_and_resume_with_the_old_secret(
-    world_factory: WorldFactory, tmp_path: Path
-) -> None:
+async def test_checkpoint_load_and_resume(world_factory: WorldFactory, tmp_path: Path) -> None:
     world = await world_factory()  # 5 seeded cubes
     c = world.client()
     path = tmp_path / "world.json"
@@ -428,7 +510,7 @@ async def test_checkpoint_load_and_resume_with_the_old_secret(
         await world.admin(c, "add_cubes", poses=[[1.0, 1.9, 0.1]])
         await world.admin(c, "pause")
         saved = await world.admin(c, "checkpoint", path=str(path))
-        secret, odometry = robot.secret, (await robot.sensor("odometry"))
+        odometry = await robot.sensor("odometry")
         assert saved["t"] == world.sim.t
         live = world.sim
         loaded = checkpoint.load(path)
@@ -442,17 +524,19 @@ async def test_checkpoint_load_and_resume_with_the_old_secret(
                 live.arena.robot_pose(rid).as_list(), abs=1e-9
             )
             assert loaded.odometry(rid) == pytest.approx(live.odometry(rid), abs=1e-9)
-            assert loaded.robots[rid].secret == live.robots[rid].secret
+            assert loaded.robots[rid].deaths == live.robots[rid].deaths
+            assert loaded.robots[rid].hue == live.robots[rid].hue
             assert loaded.robots[rid].status == INERT, "nobody drives a resumed body yet"
     await world.stop()
 
-    # The world restarts from the file; the robot process comes back with its old secret.
+    # The world restarts from the file; the robot process comes back (a new claim: the
+    # file holds none) and reclaims its inert body.
     resumed = await world_factory(sim=checkpoint.load(path))
     c2 = resumed.client()
     events = Watch(c2, resumed.keys.events)
     async with RobotClient(c2, resumed.keys, 4) as back:
-        reply = await back.register(secret=secret)
-        assert reply["secret"] == secret
+        reply = await back.register()
+        assert "secret" not in reply and reply["instance"] == resumed.server.instance
         assert reply["t"] >= saved["t"]
         assert reply["odometry"] == pytest.approx([odometry["x"], odometry["y"], odometry["theta"]])
         await events.wait_for(lambda e: e["event"] == "robot_reclaimed" and e.get("id") == 4)
@@ -465,19 +549,34 @@ async def test_checkpoint_load_and_resume_with_the_old_secret(
         assert math.hypot(moved.x - start.x, moved.y - start.y) == pytest.approx(0.1, abs=0.01)
 
 
-async def test_checkpoint_resume_without_the_secret_is_a_takeover(
+async def test_a_resumed_body_is_reclaimed_by_the_first_process_to_register_it(
     world_factory: WorldFactory, tmp_path: Path
 ) -> None:
+    """A checkpoint holds no credential: any process registering the id reclaims the inert
+    body where it stood; once it is live, a second process is refused."""
     world = await world_factory(EMPTY)
     c = world.client()
     path = tmp_path / "world.json"
     async with RobotClient(c, world.keys, 1) as robot:
         await robot.register(pose=[1.0, 1.0, 0.0])
         await world.admin(c, "checkpoint", path=str(path))
-        old = robot.secret
+        assert "secret" not in path.read_text()
+        old_claim = robot.claim
     resumed = await world_factory(sim=checkpoint.load(path))
     c2 = resumed.client()
-    async with RobotClient(c2, resumed.keys, 1) as newcomer:
-        reply = await newcomer.register()
-        assert reply["secret"] != old
+    events = Watch(c2, resumed.keys.events)
+    async with (
+        RobotClient(c2, resumed.keys, 1) as newcomer,
+        RobotClient(resumed.client(), resumed.keys, 1) as second,
+    ):
+        reply = await newcomer.register(pose=[0.5, 0.5, 0.0])
+        assert reply["ok"] and newcomer.claim != old_claim
+        await events.wait_for(lambda e: e["event"] == "robot_reclaimed" and e.get("id") == 1)
+        assert resumed.sim.record(1).status == ALIVE
+        with pytest.raises(ReplyError, match="live in another process"):
+            await second.register(claim=old_claim, retry=False)
+        with pytest.raises(ReplyError, match="live in another process"):
+            await second.register(retry=False)
+        assert (await newcomer.drive("state"))["done"]
     assert resumed.sim.arena.robot_pose(1).as_list() == pytest.approx([1.0, 1.0, 0.0], abs=1e-6)
+    assert not [e for e in events.messages if e["event"] == "robot_joined"]
