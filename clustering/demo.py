@@ -159,6 +159,8 @@ async def run(args: argparse.Namespace) -> int:
         *(["--no-noise"] if args.no_noise else []),
         *(["--scenario", args.scenario] if args.scenario else []),
         *(["--record", str(Path(args.record).resolve())] if args.record else []),
+        # Admin snapshots land only in the world's --out-dir: the snapshot's own folder.
+        *(["--out-dir", str(Path(args.snapshot).resolve().parent)] if args.snapshot else []),
         *args.world_arg,
     ]
     progress = Progress()
@@ -375,7 +377,7 @@ async def _snapshot(session: zenoh.Session, keys: Keys, token: str, path: str) -
     replies = await net.query(
         session,
         keys.admin("snapshot"),
-        dumps({"token": token, "path": str(Path(path).resolve())}),
+        dumps({"token": token, "path": Path(path).name, "overwrite": True}),
         timeout=5.0,
     )
     if not replies or replies[0].ok is None:

@@ -58,6 +58,7 @@ services:
       - --cubes=30
       - --seed=${SWARM_SEED:-1}
       - --snapshot-at-exit=/out/final.png
+      - --out-dir=/out
 
   robot:
     <<: *swarm
@@ -82,7 +83,7 @@ services:
       - --connect=tcp/router:7447
       - watch
       - --every=10
-      - --snapshot=/out/latest.png
+      - --snapshot=latest.png
 
   # The browser viewer, only with `--profile viewer`: http://127.0.0.1:8080
   viewer:

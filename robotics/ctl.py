@@ -48,7 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument(
         "value",
         nargs="?",
-        help="speed factor, simulated seconds to pause at, or the snapshot/checkpoint path",
+        help="speed factor, simulated seconds to pause at, or the snapshot/checkpoint name "
+        "(relative to the world's --out-dir)",
     )
     pw = sub.add_parser("watch", help="print a progress line every SIM_SECONDS, and events")
     pw.add_argument(
@@ -61,7 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     pw.add_argument(
         "--snapshot",
         metavar="PNG",
-        help="also have the world write this PNG at every line, on its host (needs the token)",
+        help="also have the world write this PNG at every line, by a name relative to its "
+        "--out-dir, replacing the last one (needs the token)",
     )
     return p
 
@@ -168,7 +170,7 @@ async def run(args: argparse.Namespace) -> int:
             elif args.op == "pause_at":
                 fields["t"] = args.value
             elif args.op in ("snapshot", "checkpoint") and args.value:
-                fields["path"] = os.path.abspath(args.value)
+                fields["path"] = args.value  # a name inside the world's --out-dir
             print(json.dumps(await admin(session, keys, args.op, fields), indent=1))
         await asyncio.sleep(0.2)  # let puts leave before the session closes
     except RuntimeError as exc:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
 import signal
 import time
 from dataclasses import dataclass, field
@@ -133,7 +132,7 @@ async def run(
 
 async def _snapshot(session: zenoh.Session, keys: Keys, token: str, path: str, w: Watch) -> None:
     """Ask the world for a PNG; a refusal is reported once per line, never fatal."""
-    fields = {"token": token, "path": os.path.abspath(path)}
+    fields = {"token": token, "path": path, "overwrite": True}  # relative to its --out-dir
     replies = await net.query(session, keys.admin("snapshot"), dumps(fields), timeout=5.0)
     if not replies or replies[0].ok is None:
         err = replies[0].err if replies else None

@@ -73,6 +73,11 @@ def from_dict(data: dict[str, Any]) -> Simulation:
     return sim
 
 
+def encode(sim: Simulation) -> bytes:
+    """The checkpoint file's bytes (for `world.outdir.OutDir.write`)."""
+    return json.dumps(to_dict(sim)).encode("utf-8")
+
+
 def save(sim: Simulation, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

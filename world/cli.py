@@ -122,6 +122,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--checkpoint", metavar="FILE", help="checkpoint file (admin checkpoint, periodic, at exit)"
     )
     o.add_argument(
+        "--out-dir",
+        default=".",
+        metavar="DIR",
+        help="admin checkpoint and snapshot write only inside DIR, by relative name "
+        "(default: the current directory)",
+    )
+    o.add_argument(
         "--checkpoint-every",
         type=positive,
         metavar="SIM_SECONDS",
@@ -177,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--checkpoint-every needs --checkpoint FILE")
     if args.cubes < 0:
         parser.error("--cubes cannot be negative")
+    if not os.path.isdir(args.out_dir):
+        parser.error(f"--out-dir {args.out_dir} is not a directory")
     try:
         sim = build_simulation(args)
     except WorldError as exc:
@@ -202,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         snapshot_at_exit=args.snapshot_at_exit,
         stop_after_sim=args.stop_after,
         start_paused=args.paused,
+        out_dir=args.out_dir,
     )
     try:
         session = net.open_session(net.options_from_args(args))

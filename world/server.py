@@ -28,6 +28,7 @@ from world.errors import AuthError, PayloadError, UnknownRobotError, WorldError
 from world.guard import Rejections, TokenBucket
 from world.model import Pose
 from world.net import has_subscribers, liveliness_get, to_loop
+from world.outdir import OutDir
 from world.protocol import Keys, dumps, get_float, get_pose, get_str, loads
 from world.sim import ALIVE, INERT, Simulation
 
@@ -67,6 +68,8 @@ class WorldConfig:
     stop_after_sim: float | None = None
     start_paused: bool = False
     """Hold the clock at its start until an admin `resume`: robots can all register first."""
+    out_dir: str = "."
+    """Admin `checkpoint` and `snapshot` write only inside this directory (world/outdir.py)."""
 
 
 class WorldServer:
@@ -113,6 +116,7 @@ class WorldServer:
         Tick): it is rendered at the first round at or after that time."""
         self._camera_view_rate = TokenBucket(CAMERA_VIEW_RATE, CAMERA_VIEW_RATE)
         self.taps: list[Tap] = []
+        self.out_dir = OutDir(config.out_dir)
 
     # set-up ----------------------------------------------------------------------------------
     def declare(self, loop: asyncio.AbstractEventLoop) -> None:
@@ -780,10 +784,14 @@ class WorldServer:
             for i in sorted(set(indices), reverse=True):
                 sim.arena.remove_cube(i)
         elif op == "checkpoint":
-            path = get_str(msg, "path", max_len=4096, default=self.config.checkpoint_path or "")
-            if not path:
+            if msg.get("path") is None and self.config.checkpoint_path:
+                # The operator's own --checkpoint FILE, as the periodic checkpoints write it.
+                saved = checkpoint.save(sim, self.config.checkpoint_path)
+            elif msg.get("path") is None:
                 raise PayloadError("no checkpoint path given and none configured")
-            return {"ok": True, "path": str(checkpoint.save(sim, path)), "t": sim.t}
+            else:
+                saved = self._write_out(msg, checkpoint.encode(sim), 0o600)
+            return {"ok": True, "path": str(saved), "t": sim.t}
         elif op == "pause":
             self._unpaused.clear()
             self._barrier.set()
@@ -796,14 +804,22 @@ class WorldServer:
             self.speed = get_float(msg, "speed", lo=0.01, hi=1000.0)
             self._rebase = True
         elif op == "snapshot":
-            path = get_str(msg, "path", max_len=4096)
-            return {
-                "ok": True,
-                "path": str(snapshot.write_png(sim.truth(), Path(path))),
-                "t": sim.t,
-            }
+            if msg.get("path") is None:
+                raise PayloadError("missing field 'path'")
+            saved = self._write_out(msg, snapshot.encode_png(sim.truth()), 0o644)
+            return {"ok": True, "path": str(saved), "t": sim.t}
         self.event(f"admin_{op}")
         return {"ok": True, **self.status()}
+
+    def _write_out(self, msg: dict[str, Any], data: bytes, mode: int) -> Path:
+        """An admin-named file, confined to `--out-dir` (world/outdir.py)."""
+        path = msg.get("path")
+        if not isinstance(path, str):
+            raise PayloadError("field 'path' must be a string")
+        overwrite = msg.get("overwrite", False)
+        if not isinstance(overwrite, bool):
+            raise PayloadError("field 'overwrite' must be true or false")
+        return self.out_dir.write(path, data, overwrite=overwrite, mode=mode)
 
     def status(self) -> dict[str, Any]:
         return {

@@ -90,13 +90,18 @@ def write_png(truth: dict[str, Any], path: str | Path) -> Path:
     seconds must never let a reader see half a file (the compose test read an empty one)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    ok, png = cv2.imencode(".png", render_topdown(truth))
-    if not ok:
-        raise OSError(f"cannot encode snapshot {path}")
     partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
-    partial.write_bytes(png.tobytes())
+    partial.write_bytes(encode_png(truth))
     os.replace(partial, path)
     return path
+
+
+def encode_png(truth: dict[str, Any]) -> bytes:
+    """The top-down PNG's bytes (for `world.outdir.OutDir.write`)."""
+    ok, png = cv2.imencode(".png", render_topdown(truth))
+    if not ok:
+        raise OSError("cannot encode the snapshot")
+    return bytes(png.tobytes())
 
 
 def _bgr(rgb: tuple[int, int, int]) -> tuple[int, int, int]:

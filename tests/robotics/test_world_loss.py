@@ -24,14 +24,14 @@ from world.sim import ALIVE
 async def test_devices_fail_fast_while_the_world_is_gone_then_reclaim_the_body(
     world_factory, robot_factory: RobotFactory, tmp_path: Path
 ) -> None:
-    world = await world_factory(EMPTY)
+    world = await world_factory(EMPTY, out_dir=str(tmp_path))
     d = await robot_factory(world, 3, (1.0, 1.0, 0.0))
     await d.drive.straight(0.1, 0.2)
     await d.drive.wait()
     secret = d.link.secret
     path = tmp_path / "ck.json"
     c = world.client()
-    await world.admin(c, "checkpoint", path=str(path))
+    await world.admin(c, "checkpoint", path=path.name)
     saved_pose = world.sim.arena.robot_pose(3)
 
     await world.stop()
@@ -181,12 +181,12 @@ async def test_a_behaviour_that_slept_through_an_outage_starts_over(
 ) -> None:
     """A resumed world holds the body stopped: the behaviour must not carry on as if its
     motion command still ran, so its next device call fails as during the outage."""
-    world = await world_factory(EMPTY)
+    world = await world_factory(EMPTY, out_dir=str(tmp_path))
     d = await robot_factory(world, 3, (1.0, 1.0, 0.0))
     path = tmp_path / "ck.json"
     with d.link.behaviour_scope():
         await d.drive.set_speed(0.1, 0.0)
-        await world.admin(world.client(), "checkpoint", path=str(path))
+        await world.admin(world.client(), "checkpoint", path=path.name)
         await world.stop()  # the behaviour is asleep meanwhile: no call of its fails
         await poll(lambda: not d.link.world_up.is_set())
         resumed = await world_factory(

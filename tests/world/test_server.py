@@ -225,7 +225,8 @@ async def test_admin_without_the_token_is_refused(world: RunningWorld, tmp_path:
     assert status["rejected_total"] >= 5 * len(ADMIN_OPS_WITH_ARGS)
 
 
-async def test_admin_with_the_token_works(world: RunningWorld, tmp_path: Path) -> None:
+async def test_admin_with_the_token_works(world_factory: WorldFactory, tmp_path: Path) -> None:
+    world = await world_factory(out_dir=str(tmp_path))
     c = world.client()
     truth = Watch(c, world.keys.truth)
     clock = Watch(c, world.keys.clock)
@@ -262,12 +263,12 @@ async def test_admin_with_the_token_works(world: RunningWorld, tmp_path: Path) -
     msg = await truth.wait_for(lambda m: len(m["cubes"]) == 12)
 
     path = tmp_path / "ckpt.json"
-    saved = await world.admin(c, "checkpoint", path=str(path))
+    saved = await world.admin(c, "checkpoint", path=path.name)
     assert saved["ok"] and Path(saved["path"]) == path and path.is_file()
     assert len(checkpoint.load(path).arena.cubes) == 12
 
     png = tmp_path / "snap.png"
-    assert (await world.admin(c, "snapshot", path=str(png)))["ok"] and png.stat().st_size > 0
+    assert (await world.admin(c, "snapshot", path=png.name))["ok"] and png.stat().st_size > 0
 
     with pytest.raises(ReplyError, match="unknown admin operation"):
         await world.admin(c, "explode")
@@ -417,7 +418,7 @@ async def test_next_t_makes_the_world_skip_ahead_in_one_round(
 async def test_checkpoint_load_and_resume_with_the_old_secret(
     world_factory: WorldFactory, tmp_path: Path
 ) -> None:
-    world = await world_factory()  # 5 seeded cubes
+    world = await world_factory(out_dir=str(tmp_path))  # 5 seeded cubes
     c = world.client()
     path = tmp_path / "world.json"
     async with RobotClient(c, world.keys, 4) as robot, RobotClient(c, world.keys, 5) as other:
@@ -427,7 +428,7 @@ async def test_checkpoint_load_and_resume_with_the_old_secret(
         await robot.wait_done()
         await world.admin(c, "add_cubes", poses=[[1.0, 1.9, 0.1]])
         await world.admin(c, "pause")
-        saved = await world.admin(c, "checkpoint", path=str(path))
+        saved = await world.admin(c, "checkpoint", path=path.name)
         secret, odometry = robot.secret, (await robot.sensor("odometry"))
         assert saved["t"] == world.sim.t
         live = world.sim
@@ -468,12 +469,12 @@ async def test_checkpoint_load_and_resume_with_the_old_secret(
 async def test_checkpoint_resume_without_the_secret_is_a_takeover(
     world_factory: WorldFactory, tmp_path: Path
 ) -> None:
-    world = await world_factory(EMPTY)
+    world = await world_factory(EMPTY, out_dir=str(tmp_path))
     c = world.client()
     path = tmp_path / "world.json"
     async with RobotClient(c, world.keys, 1) as robot:
         await robot.register(pose=[1.0, 1.0, 0.0])
-        await world.admin(c, "checkpoint", path=str(path))
+        await world.admin(c, "checkpoint", path=path.name)
         old = robot.secret
     resumed = await world_factory(sim=checkpoint.load(path))
     c2 = resumed.client()
