@@ -41,6 +41,8 @@ SLEEP_AFTER_S = 0.5
 IDLE_SPEED_MPS = 1e-3
 GROOVE_HALF_M = 1e3
 """Half length of a robot's grip groove: far longer than any arena, so it never ends."""
+OVERLAP_TOLERANCE_M = 1e-6
+"""Bodies closer than this inside each other overlap (`Arena.overlap`); touching is fine."""
 CAT_WALL, CAT_CUBE, CAT_ROBOT = 0b001, 0b010, 0b100
 _BODY: Any = pymunk.Body  # typed as overloads, the properties' setters are not visible to mypy
 _SET_POSITION = _BODY.position.fset
@@ -212,6 +214,24 @@ class Arena:
         self._margins[body.id] = (body, model.radius_m)
         self._changed()
         return robot
+
+    def overlap(self, pose: Pose, radius: float) -> str | None:
+        """What a disc of `radius` at `pose` would overlap ("robot 3", "cube 7", "a wall"),
+        or None: a body spawned into another is shot out of it by the solver."""
+        body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        body.position = (pose.x, pose.y)
+        probe = pymunk.Circle(body, radius)
+        probe.cache_bb()
+        robots = {r.shape: rid for rid, r in self.robots.items()}
+        for hit in self.space.shape_query(probe):
+            if not any(p.distance < -OVERLAP_TOLERANCE_M for p in hit.contact_point_set.points):
+                continue  # touching is not overlapping
+            if hit.shape in robots:
+                return f"robot {robots[hit.shape]}"
+            if hit.shape.body in self.cubes:
+                return f"cube {self.cubes.index(hit.shape.body)}"
+            return "a wall"
+        return None
 
     def remove_robot(self, robot_id: int) -> None:
         r = self.robots.pop(robot_id)

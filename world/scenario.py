@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -92,12 +93,16 @@ def free_pose(
     occupied: list[tuple[float, float, float]],
     robot: RobotModel,
     rng: np.random.Generator,
+    fits: Callable[[Pose], bool] | None = None,
 ) -> Pose:
-    """A random pose whose body overlaps nothing in `occupied` ((x, y, radius) circles)."""
+    """A random pose whose body overlaps nothing in `occupied` ((x, y, radius) circles)
+    and, if given, passes `fits` (the exact check against the arena's bodies and walls)."""
     margin = robot.radius_m + 0.02
     for _ in range(10_000):
         x = float(rng.uniform(margin, scenario_width - margin))
         y = float(rng.uniform(margin, scenario_height - margin))
         if all(math.hypot(x - ox, y - oy) >= robot.radius_m + r + 0.02 for ox, oy, r in occupied):
-            return Pose(x, y, float(rng.uniform(-math.pi, math.pi)))
+            pose = Pose(x, y, float(rng.uniform(-math.pi, math.pi)))
+            if fits is None or fits(pose):
+                return pose
     raise ScenarioError("no free pose left in the arena for another robot")

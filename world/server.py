@@ -521,6 +521,10 @@ class WorldServer:
             0 < pose.x < self.sim.scenario.width and 0 < pose.y < self.sim.scenario.height
         ):
             raise PayloadError(f"requested pose {pose.as_list()} is outside the arena")
+        if pose is not None and rid not in self.sim.robots:  # only a new body takes the pose
+            blocker = self.sim.overlap(pose)
+            if blocker is not None:
+                raise PayloadError(f"requested pose {pose.as_list()} overlaps {blocker}")
         if rid not in self.live_tokens:
             raise AuthError(f"robot {rid} has no liveliness token at {self.keys.alive(rid)}")
         rec = self.sim.robots.get(rid)

@@ -84,6 +84,8 @@ class Simulation:
             return existing
         if pose is None:
             pose = self.scenario.robot_starts.get(robot_id)
+            if pose is not None and self.overlap(pose) is not None:
+                pose = None  # a start the swarm has moved onto since: a free pose instead
         if pose is None:
             # Seeded by the id, not drawn from one shared stream: a robot's start pose does
             # not depend on the order in which the robots happened to register.
@@ -91,7 +93,12 @@ class Simulation:
                 np.random.SeedSequence([self.scenario.seed, robot_id, 0x5AA7])
             )
             pose = free_pose(
-                self.scenario.width, self.scenario.height, self._occupied(), self.model, place
+                self.scenario.width,
+                self.scenario.height,
+                self._occupied(),
+                self.model,
+                place,
+                fits=lambda p: self.overlap(p) is None,
             )
         self.arena.add_robot(robot_id, pose, self.model)
         rng = np.random.default_rng(np.random.SeedSequence([self.scenario.seed, robot_id]))
@@ -107,6 +114,13 @@ class Simulation:
         )
         self.robots[robot_id] = record
         return record
+
+    def overlap(self, pose: Pose) -> str | None:
+        """What a new robot body at `pose` would overlap (a robot, a cube, a wall), or None.
+
+        `spawn` places a pose it is given as it is (a checkpoint's bodies may touch);
+        the server refuses a requested pose that overlaps (docs/protocol.md, Register)."""
+        return self.arena.overlap(pose, self.model.radius_m)
 
     def make_inert(self, robot_id: int) -> None:
         record = self.record(robot_id)
