@@ -25,7 +25,7 @@ import zenoh
 
 from world import checkpoint, protocol, scenario, snapshot
 from world.errors import AuthError, PayloadError, UnknownRobotError, WorldError
-from world.guard import Rejections, TokenBucket
+from world.guard import LogLimiter, Rejections, TokenBucket
 from world.model import Pose
 from world.net import has_subscribers, liveliness_get, to_loop
 from world.outdir import OutDir
@@ -37,6 +37,12 @@ JSON = zenoh.Encoding.APPLICATION_JSON
 MASS_DROP_WINDOW_S = 0.5
 MASS_DROP_HOLD_S = 30.0
 QUERY_RATE_PER_ROBOT = 2000.0
+"""`drive` and `sensor` queries (but camera) per robot id and wall second, burst as many."""
+CAMERA_RATE_PER_ROBOT = 100.0
+"""`sensor/camera` queries per robot id and wall second: a frame costs a render."""
+ACK_RATE_PER_ROBOT = 2000.0
+"""Acks per robot id and wall second; a lockstep round takes about 1.4 ms at best."""
+RATES = {"query": QUERY_RATE_PER_ROBOT, "camera": CAMERA_RATE_PER_ROBOT, "ack": ACK_RATE_PER_ROBOT}
 TOKEN_AUDIT_S = 2.0
 """How often (wall seconds) the world looks up the robots' tokens (see `_audit_tokens`)."""
 CAMERA_VIEW_FRAMES = 16
@@ -86,6 +92,8 @@ class WorldServer:
         self.stragglers: set[int] = set()
         self.straggler_events = 0
         self.rejections = Rejections(log)
+        self.peer_log = LogLimiter(log)
+        """Lines a peer can cause again and again (per robot id): rate-limited per peer."""
         self._acks: dict[int, float | None] = {}
         self._expected: set[int] = set()
         self._barrier = asyncio.Event()
@@ -96,7 +104,8 @@ class WorldServer:
         if not config.start_paused:
             self._unpaused.set()
         self._stop = asyncio.Event()
-        self._rate: dict[int, TokenBucket] = {}
+        self._rate: dict[tuple[str, int], TokenBucket] = {}
+        """Per (budget, robot id): checked before a payload is parsed (`_throttle`)."""
         self._recent_drops: list[float] = []
         self._hold_removal_until = 0.0
         self._removals: dict[int, asyncio.TimerHandle] = {}
@@ -215,7 +224,9 @@ class WorldServer:
                     with contextlib.suppress(PayloadError):
                         rid = protocol.robot_id_from_key(str(reply.ok.key_expr), "alive")
                         if rid not in self.live_tokens:
-                            log.warning("robot %d: token found by lookup", rid)
+                            self.peer_log.warning(
+                                f"lookup/{rid}", "robot %d: token found by lookup", rid
+                            )
                             self.live_tokens.add(rid)
 
     async def _wait_unpaused(self) -> None:
@@ -243,11 +254,12 @@ class WorldServer:
                 self.straggler_events += len(late)
                 for rid in sorted(late):
                     self.event("straggler", rid, {"seq": self.seq})
-                log.warning(
-                    "lockstep: skipping straggler(s) %s after %.1f s",
-                    sorted(late),
-                    self.config.straggler_timeout,
-                )
+                    self.peer_log.warning(
+                        f"straggler/{rid}",
+                        "lockstep: skipping straggler %d after %.1f s",
+                        rid,
+                        self.config.straggler_timeout,
+                    )
         else:
             await asyncio.sleep(self.sim.dt / self.speed)
         if self._stop.is_set() or not self._unpaused.is_set():
@@ -471,7 +483,13 @@ class WorldServer:
             except WorldError as exc:
                 query.reply_err(dumps({"error": type(exc).__name__, "message": str(exc)}))
             except Exception as exc:  # a peer must never crash the world
-                log.exception("unexpected error on %s", query.key_expr)
+                self.peer_log.log(
+                    logging.ERROR,
+                    f"internal/{listener}",
+                    "unexpected error on %s",
+                    query.key_expr,
+                    exc_info=True,
+                )
                 self.rejections.reject(listener, f"internal error: {exc}")
                 with contextlib.suppress(zenoh.ZError):
                     query.reply_err(dumps({"error": "InternalError", "message": str(exc)}))
@@ -492,15 +510,21 @@ class WorldServer:
         secret = get_str(msg, "secret", max_len=128)
         if not _same_secret(secret, rec.secret):
             raise AuthError(f"wrong secret for robot {robot_id}")
-        bucket = self._rate.setdefault(
-            robot_id, TokenBucket(QUERY_RATE_PER_ROBOT, QUERY_RATE_PER_ROBOT)
-        )
-        if not bucket.allow():
-            raise PayloadError(f"robot {robot_id} exceeds {QUERY_RATE_PER_ROBOT:.0f} requests/s")
         if rec.status == INERT:
             if robot_id not in self.live_tokens:
                 raise AuthError(f"robot {robot_id} has no liveliness token; its body is inert")
             self._revive(robot_id, "robot_revived")
+
+    def _throttle(self, budget: str, robot_id: int) -> None:
+        """Spend one of robot `robot_id`'s `budget` ("query", "camera", "ack") before the
+        payload is even parsed: a flood costs the world a key split per message, no JSON.
+        The id comes from the key, and access control lets only robot N use its keys."""
+        bucket = self._rate.get((budget, robot_id))
+        if bucket is None:
+            rate = RATES[budget]
+            bucket = self._rate[(budget, robot_id)] = TokenBucket(rate, rate)
+        if not bucket.allow():
+            raise PayloadError(f"robot {robot_id} exceeds {RATES[budget]:.0f} {budget}/s")
 
     def _revive(self, robot_id: int, event: str) -> None:
         self.sim.spawn(robot_id)
@@ -509,7 +533,9 @@ class WorldServer:
         if handle:
             handle.cancel()
         self.event(event, robot_id)
-        log.info("robot %d: %s", robot_id, event.replace("_", " "))
+        self.peer_log.log(
+            logging.INFO, f"revive/{robot_id}", "robot %d: %s", robot_id, event.replace("_", " ")
+        )
 
     def _on_register(self, query: zenoh.Query) -> dict[str, Any]:
         rid = protocol.robot_id_from_key(str(query.key_expr), "robot")
@@ -564,6 +590,7 @@ class WorldServer:
 
     def _on_drive(self, query: zenoh.Query) -> dict[str, Any]:
         rid = protocol.robot_id_from_key(str(query.key_expr), "robot")
+        self._throttle("query", rid)
         msg = self._payload(query)
         self._authorise(rid, msg)
         c = self.sim.record(rid).controller
@@ -609,6 +636,7 @@ class WorldServer:
         name = key.rsplit("/", 1)[-1]
         if name not in protocol.SENSORS:
             raise PayloadError(f"unknown sensor {name!r}; sensors are {list(protocol.SENSORS)}")
+        self._throttle("camera" if name == "camera" else "query", rid)
         self._authorise(rid, self._payload(query))
         t = self.sim.t
         if name == "camera":
@@ -661,6 +689,7 @@ class WorldServer:
     def _on_ack(self, sample: zenoh.Sample) -> None:
         try:
             rid = protocol.robot_id_from_key(str(sample.key_expr), "robot")
+            self._throttle("ack", rid)
             msg = loads(sample.payload.to_bytes())
             rec = self.sim.record(rid)
             if not _same_secret(get_str(msg, "secret", max_len=128), rec.secret):
@@ -675,7 +704,7 @@ class WorldServer:
             return
         if frame_at is not None:
             self._frame_at[rid] = min(frame_at, self._frame_at.get(rid, math.inf))
-        if rid in self.stragglers:
+        if rid in self.stragglers and seq == self.seq:  # a stale ack proves nothing
             self.stragglers.discard(rid)
             self.event("straggler_rejoined", rid, {"seq": seq})
         if seq == self.seq and rid in self._expected:
@@ -701,7 +730,7 @@ class WorldServer:
         if self._expected <= self._acks.keys():
             self._barrier.set()
         self.event("robot_dead", rid, {"pose": self.sim.arena.robot_pose(rid).as_list()})
-        log.warning("robot %d: liveliness token gone, body inert", rid)
+        self.peer_log.warning(f"dead/{rid}", "robot %d: liveliness token gone, body inert", rid)
         self._note_drop(rid)
 
     def _note_drop(self, rid: int) -> None:
