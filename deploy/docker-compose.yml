@@ -86,6 +86,7 @@ services:
       - --cubes=30
       - --seed=${SWARM_SEED:-1}
       - --snapshot-at-exit=/out/final.png
+      - --out-dir=/out
 
   robot:
     <<: *swarm
@@ -116,7 +117,7 @@ services:
       - --zenoh-config=/keys/deployment/operator.json5
       - watch
       - --every=10
-      - --snapshot=/out/latest.png
+      - --snapshot=latest.png
 
   # The browser viewer, only with `--profile viewer`: http://127.0.0.1:8080
   viewer:

@@ -6,7 +6,6 @@ import argparse
 import asyncio
 import contextlib
 import json
-import os
 import sys
 import time
 from typing import Any
@@ -19,14 +18,12 @@ from world.argtypes import non_negative, positive
 from world.errors import PayloadError
 from world.protocol import Keys, dumps, robot_id_from_key
 
-ADMIN_TOKEN_ENV = "SWARM_ADMIN_TOKEN"
 LCD_LISTEN_S = 1.0
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="swarm-ctl", description="Operate a running swarm.")
     p.add_argument("--world", default="default", help="world name (default: default)")
-    p.add_argument("--token", default=None, help=f"admin token (default: ${ADMIN_TOKEN_ENV})")
     net.add_arguments(p)
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="live robots with their body status and LCD")
@@ -35,7 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
     target = k.add_mutually_exclusive_group(required=True)
     target.add_argument("--id", type=int)
     target.add_argument("--all", action="store_true")
-    s = sub.add_parser("stop", help="shut a robot process down gracefully (needs the token)")
+    s = sub.add_parser(
+        "stop", help="shut a robot process down gracefully (needs the operator's login)"
+    )
     s.add_argument("--id", type=int, required=True)
     w = sub.add_parser(
         "world",
@@ -48,7 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument(
         "value",
         nargs="?",
-        help="speed factor, simulated seconds to pause at, or the snapshot/checkpoint path",
+        help="speed factor, simulated seconds to pause at, or the snapshot/checkpoint name "
+        "(relative to the world's --out-dir)",
     )
     pw = sub.add_parser("watch", help="print a progress line every SIM_SECONDS, and events")
     pw.add_argument(
@@ -61,7 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
     pw.add_argument(
         "--snapshot",
         metavar="PNG",
-        help="also have the world write this PNG at every line, on its host (needs the token)",
+        help="also have the world write this PNG at every line, by a name relative to its "
+        "--out-dir, replacing the last one (needs the operator's login)",
     )
     return p
 
@@ -144,13 +145,12 @@ async def list_robots(session: zenoh.Session, keys: Keys) -> list[dict[str, Any]
 
 async def run(args: argparse.Namespace) -> int:
     keys = Keys(args.world)
-    token = args.token or os.environ.get(ADMIN_TOKEN_ENV, "")
     session = net.open_session(net.options_from_args(args))
     try:
         await asyncio.sleep(0.3)  # let the session find its peers
         if args.command == "watch":
             return await watch.run(
-                session, keys, every=args.every, token=token, snapshot=args.snapshot, out=sys.stdout
+                session, keys, every=args.every, snapshot=args.snapshot, out=sys.stdout
             )
         if args.command == "list":
             for r in await list_robots(session, keys):
@@ -160,15 +160,15 @@ async def run(args: argparse.Namespace) -> int:
             key = keys.key_all if args.all else keys.key(args.id)
             session.put(key, dumps({"key": args.key}))
         elif args.command == "stop":
-            session.put(keys.ctl(args.id), dumps({"op": "shutdown", "token": token}))
+            session.put(keys.ctl(args.id), dumps({"op": "shutdown"}))
         else:
-            fields: dict[str, Any] = {"token": token}
+            fields: dict[str, Any] = {}
             if args.op == "speed":
                 fields["speed"] = args.value
             elif args.op == "pause_at":
                 fields["t"] = args.value
             elif args.op in ("snapshot", "checkpoint") and args.value:
-                fields["path"] = os.path.abspath(args.value)
+                fields["path"] = args.value  # a name inside the world's --out-dir
             print(json.dumps(await admin(session, keys, args.op, fields), indent=1))
         await asyncio.sleep(0.2)  # let puts leave before the session closes
     except RuntimeError as exc:

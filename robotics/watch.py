@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
 import signal
 import time
 from dataclasses import dataclass, field
@@ -82,7 +81,6 @@ async def run(
     keys: Keys,
     *,
     every: float,
-    token: str,
     snapshot: str | None,
     out: TextIO,
 ) -> int:
@@ -122,7 +120,7 @@ async def run(
                 watch.check_silence()
                 continue
             if snapshot:
-                await _snapshot(session, keys, token, snapshot, watch)
+                await _snapshot(session, keys, snapshot, watch)
     finally:
         for sub in subs:
             sub.undeclare()
@@ -131,9 +129,9 @@ async def run(
     return 0
 
 
-async def _snapshot(session: zenoh.Session, keys: Keys, token: str, path: str, w: Watch) -> None:
+async def _snapshot(session: zenoh.Session, keys: Keys, path: str, w: Watch) -> None:
     """Ask the world for a PNG; a refusal is reported once per line, never fatal."""
-    fields = {"token": token, "path": os.path.abspath(path)}
+    fields = {"path": path, "overwrite": True}  # relative to its --out-dir
     replies = await net.query(session, keys.admin("snapshot"), dumps(fields), timeout=5.0)
     if not replies or replies[0].ok is None:
         err = replies[0].err if replies else None

@@ -24,9 +24,10 @@ import zenoh
 
 from world import checkpoint, protocol, scenario, snapshot
 from world.errors import AuthError, PayloadError, UnknownRobotError, WorldError
-from world.guard import Rejections, TokenBucket
+from world.guard import LogLimiter, Rejections, TokenBucket
 from world.model import Pose
 from world.net import has_subscribers, liveliness_get, to_loop
+from world.outdir import OutDir
 from world.protocol import Keys, dumps, get_float, get_pose, get_str, loads
 from world.sim import ALIVE, INERT, Simulation
 
@@ -35,6 +36,12 @@ JSON = zenoh.Encoding.APPLICATION_JSON
 MASS_DROP_WINDOW_S = 0.5
 MASS_DROP_HOLD_S = 30.0
 QUERY_RATE_PER_ROBOT = 2000.0
+"""`drive` and `sensor` queries (but camera) per robot id and wall second, burst as many."""
+CAMERA_RATE_PER_ROBOT = 100.0
+"""`sensor/camera` queries per robot id and wall second: a frame costs a render."""
+ACK_RATE_PER_ROBOT = 2000.0
+"""Acks per robot id and wall second; a lockstep round takes about 1.4 ms at best."""
+RATES = {"query": QUERY_RATE_PER_ROBOT, "camera": CAMERA_RATE_PER_ROBOT, "ack": ACK_RATE_PER_ROBOT}
 TOKEN_AUDIT_S = 2.0
 """How often (wall seconds) the world looks up the robots' tokens (see `_audit_tokens`)."""
 CAMERA_VIEW_FRAMES = 16
@@ -65,6 +72,8 @@ class WorldConfig:
     stop_after_sim: float | None = None
     start_paused: bool = False
     """Hold the clock at its start until an admin `resume`: robots can all register first."""
+    out_dir: str = "."
+    """Admin `checkpoint` and `snapshot` write only inside this directory (world/outdir.py)."""
 
 
 class WorldServer:
@@ -81,6 +90,8 @@ class WorldServer:
         self.stragglers: set[int] = set()
         self.straggler_events = 0
         self.rejections = Rejections(log)
+        self.peer_log = LogLimiter(log)
+        """Lines a peer can cause again and again (per robot id): rate-limited per peer."""
         self._acks: dict[int, float | None] = {}
         self._expected: set[int] = set()
         self._barrier = asyncio.Event()
@@ -91,7 +102,8 @@ class WorldServer:
         if not config.start_paused:
             self._unpaused.set()
         self._stop = asyncio.Event()
-        self._rate: dict[int, TokenBucket] = {}
+        self._rate: dict[tuple[str, int], TokenBucket] = {}
+        """Per (budget, robot id): checked before a payload is parsed (`_throttle`)."""
         self._recent_drops: list[float] = []
         self._hold_removal_until = 0.0
         self._removals: dict[int, asyncio.TimerHandle] = {}
@@ -111,6 +123,7 @@ class WorldServer:
         Tick): it is rendered at the first round at or after that time."""
         self._camera_view_rate = TokenBucket(CAMERA_VIEW_RATE, CAMERA_VIEW_RATE)
         self.taps: list[Tap] = []
+        self.out_dir = OutDir(config.out_dir)
 
     # set-up ----------------------------------------------------------------------------------
     def declare(self, loop: asyncio.AbstractEventLoop) -> None:
@@ -209,7 +222,9 @@ class WorldServer:
                     with contextlib.suppress(PayloadError):
                         rid = protocol.robot_id_from_key(str(reply.ok.key_expr), "alive")
                         if rid not in self.live_tokens:
-                            log.warning("robot %d: token found by lookup", rid)
+                            self.peer_log.warning(
+                                f"lookup/{rid}", "robot %d: token found by lookup", rid
+                            )
                             self.live_tokens.add(rid)
 
     async def _wait_unpaused(self) -> None:
@@ -237,11 +252,12 @@ class WorldServer:
                 self.straggler_events += len(late)
                 for rid in sorted(late):
                     self.event("straggler", rid, {"seq": self.seq})
-                log.warning(
-                    "lockstep: skipping straggler(s) %s after %.1f s",
-                    sorted(late),
-                    self.config.straggler_timeout,
-                )
+                    self.peer_log.warning(
+                        f"straggler/{rid}",
+                        "lockstep: skipping straggler %d after %.1f s",
+                        rid,
+                        self.config.straggler_timeout,
+                    )
         else:
             await asyncio.sleep(self.sim.dt / self.speed)
         if self._stop.is_set() or not self._unpaused.is_set():
@@ -465,7 +481,13 @@ class WorldServer:
             except WorldError as exc:
                 query.reply_err(dumps({"error": type(exc).__name__, "message": str(exc)}))
             except Exception as exc:  # a peer must never crash the world
-                log.exception("unexpected error on %s", query.key_expr)
+                self.peer_log.log(
+                    logging.ERROR,
+                    f"internal/{listener}",
+                    "unexpected error on %s",
+                    query.key_expr,
+                    exc_info=True,
+                )
                 self.rejections.reject(listener, f"internal error: {exc}")
                 with contextlib.suppress(zenoh.ZError):
                     query.reply_err(dumps({"error": "InternalError", "message": str(exc)}))
@@ -483,17 +505,23 @@ class WorldServer:
 
     def _authorise(self, robot_id: int) -> None:
         """Who may send on `robot/<id>/...` is the router's access policy; here only the
-        body's state and the rate limit are checked (docs/protocol.md, "Security")."""
+        body's state is checked (the rate limit is `_throttle`, before parsing)."""
         rec = self.sim.record(robot_id)
-        bucket = self._rate.setdefault(
-            robot_id, TokenBucket(QUERY_RATE_PER_ROBOT, QUERY_RATE_PER_ROBOT)
-        )
-        if not bucket.allow():
-            raise PayloadError(f"robot {robot_id} exceeds {QUERY_RATE_PER_ROBOT:.0f} requests/s")
         if rec.status == INERT:
             if robot_id not in self.live_tokens:
                 raise AuthError(f"robot {robot_id} has no liveliness token; its body is inert")
             self._revive(robot_id, "robot_revived")
+
+    def _throttle(self, budget: str, robot_id: int) -> None:
+        """Spend one of robot `robot_id`'s `budget` ("query", "camera", "ack") before the
+        payload is even parsed: a flood costs the world a key split per message, no JSON.
+        The id comes from the key, and access control lets only robot N use its keys."""
+        bucket = self._rate.get((budget, robot_id))
+        if bucket is None:
+            rate = RATES[budget]
+            bucket = self._rate[(budget, robot_id)] = TokenBucket(rate, rate)
+        if not bucket.allow():
+            raise PayloadError(f"robot {robot_id} exceeds {RATES[budget]:.0f} {budget}/s")
 
     def _revive(self, robot_id: int, event: str) -> None:
         self.sim.spawn(robot_id)
@@ -502,7 +530,9 @@ class WorldServer:
         if handle:
             handle.cancel()
         self.event(event, robot_id)
-        log.info("robot %d: %s", robot_id, event.replace("_", " "))
+        self.peer_log.log(
+            logging.INFO, f"revive/{robot_id}", "robot %d: %s", robot_id, event.replace("_", " ")
+        )
 
     def _on_register(self, query: zenoh.Query) -> dict[str, Any]:
         rid = protocol.robot_id_from_key(str(query.key_expr), "robot")
@@ -513,6 +543,10 @@ class WorldServer:
             0 < pose.x < self.sim.scenario.width and 0 < pose.y < self.sim.scenario.height
         ):
             raise PayloadError(f"requested pose {pose.as_list()} is outside the arena")
+        if pose is not None and rid not in self.sim.robots:  # only a new body takes the pose
+            blocker = self.sim.overlap(pose)
+            if blocker is not None:
+                raise PayloadError(f"requested pose {pose.as_list()} overlaps {blocker}")
         if rid not in self.live_tokens:
             raise AuthError(f"robot {rid} has no liveliness token at {self.keys.alive(rid)}")
         rec = self.sim.robots.get(rid)
@@ -548,6 +582,7 @@ class WorldServer:
 
     def _on_drive(self, query: zenoh.Query) -> dict[str, Any]:
         rid = protocol.robot_id_from_key(str(query.key_expr), "robot")
+        self._throttle("query", rid)
         self._authorise(rid)
         msg = self._payload(query)
         c = self.sim.record(rid).controller
@@ -593,6 +628,7 @@ class WorldServer:
         name = key.rsplit("/", 1)[-1]
         if name not in protocol.SENSORS:
             raise PayloadError(f"unknown sensor {name!r}; sensors are {list(protocol.SENSORS)}")
+        self._throttle("camera" if name == "camera" else "query", rid)
         self._authorise(rid)
         self._payload(query)  # no fields, but malformed input is still refused
         t = self.sim.t
@@ -646,6 +682,7 @@ class WorldServer:
     def _on_ack(self, sample: zenoh.Sample) -> None:
         try:
             rid = protocol.robot_id_from_key(str(sample.key_expr), "robot")
+            self._throttle("ack", rid)
             msg = loads(sample.payload.to_bytes())
             self.sim.record(rid)
             seq = protocol.get_int(msg, "seq", lo=0, hi=2**62)
@@ -658,7 +695,7 @@ class WorldServer:
             return
         if frame_at is not None:
             self._frame_at[rid] = min(frame_at, self._frame_at.get(rid, math.inf))
-        if rid in self.stragglers:
+        if rid in self.stragglers and seq == self.seq:  # a stale ack proves nothing
             self.stragglers.discard(rid)
             self.event("straggler_rejoined", rid, {"seq": seq})
         if seq == self.seq and rid in self._expected:
@@ -684,7 +721,7 @@ class WorldServer:
         if self._expected <= self._acks.keys():
             self._barrier.set()
         self.event("robot_dead", rid, {"pose": self.sim.arena.robot_pose(rid).as_list()})
-        log.warning("robot %d: liveliness token gone, body inert", rid)
+        self.peer_log.warning(f"dead/{rid}", "robot %d: liveliness token gone, body inert", rid)
         self._note_drop(rid)
 
     def _note_drop(self, rid: int) -> None:
@@ -768,10 +805,14 @@ class WorldServer:
             for i in sorted(set(indices), reverse=True):
                 sim.arena.remove_cube(i)
         elif op == "checkpoint":
-            path = get_str(msg, "path", max_len=4096, default=self.config.checkpoint_path or "")
-            if not path:
+            if msg.get("path") is None and self.config.checkpoint_path:
+                # The operator's own --checkpoint FILE, as the periodic checkpoints write it.
+                saved = checkpoint.save(sim, self.config.checkpoint_path)
+            elif msg.get("path") is None:
                 raise PayloadError("no checkpoint path given and none configured")
-            return {"ok": True, "path": str(checkpoint.save(sim, path)), "t": sim.t}
+            else:
+                saved = self._write_out(msg, checkpoint.encode(sim), 0o600)
+            return {"ok": True, "path": str(saved), "t": sim.t}
         elif op == "pause":
             self._unpaused.clear()
             self._barrier.set()
@@ -784,14 +825,22 @@ class WorldServer:
             self.speed = get_float(msg, "speed", lo=0.01, hi=1000.0)
             self._rebase = True
         elif op == "snapshot":
-            path = get_str(msg, "path", max_len=4096)
-            return {
-                "ok": True,
-                "path": str(snapshot.write_png(sim.truth(), Path(path))),
-                "t": sim.t,
-            }
+            if msg.get("path") is None:
+                raise PayloadError("missing field 'path'")
+            saved = self._write_out(msg, snapshot.encode_png(sim.truth()), 0o644)
+            return {"ok": True, "path": str(saved), "t": sim.t}
         self.event(f"admin_{op}")
         return {"ok": True, **self.status()}
+
+    def _write_out(self, msg: dict[str, Any], data: bytes, mode: int) -> Path:
+        """An admin-named file, confined to `--out-dir` (world/outdir.py)."""
+        path = msg.get("path")
+        if not isinstance(path, str):
+            raise PayloadError("field 'path' must be a string")
+        overwrite = msg.get("overwrite", False)
+        if not isinstance(overwrite, bool):
+            raise PayloadError("field 'overwrite' must be true or false")
+        return self.out_dir.write(path, data, overwrite=overwrite, mode=mode)
 
     def status(self) -> dict[str, Any]:
         return {

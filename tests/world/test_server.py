@@ -309,7 +309,8 @@ async def test_admin_operations_with_bad_fields_change_nothing(
     assert status["rejected_total"] == rejected + len(BAD_ADMIN_OPS)
 
 
-async def test_admin_operations_work(world: RunningWorld, tmp_path: Path) -> None:
+async def test_admin_operations_work(world_factory: WorldFactory, tmp_path: Path) -> None:
+    world = await world_factory(out_dir=str(tmp_path))
     c = world.client()
     truth = Watch(c, world.keys.truth)
     clock = Watch(c, world.keys.clock)
@@ -346,12 +347,12 @@ async def test_admin_operations_work(world: RunningWorld, tmp_path: Path) -> Non
     msg = await truth.wait_for(lambda m: len(m["cubes"]) == 12)
 
     path = tmp_path / "ckpt.json"
-    saved = await world.admin(c, "checkpoint", path=str(path))
+    saved = await world.admin(c, "checkpoint", path=path.name)
     assert saved["ok"] and Path(saved["path"]) == path and path.is_file()
     assert len(checkpoint.load(path).arena.cubes) == 12
 
     png = tmp_path / "snap.png"
-    assert (await world.admin(c, "snapshot", path=str(png)))["ok"] and png.stat().st_size > 0
+    assert (await world.admin(c, "snapshot", path=png.name))["ok"] and png.stat().st_size > 0
 
     with pytest.raises(ReplyError, match="unknown admin operation"):
         await world.admin(c, "explode")
@@ -499,7 +500,7 @@ async def test_next_t_makes_the_world_skip_ahead_in_one_round(
 
 
 async def test_checkpoint_load_and_resume(world_factory: WorldFactory, tmp_path: Path) -> None:
-    world = await world_factory()  # 5 seeded cubes
+    world = await world_factory(out_dir=str(tmp_path))  # 5 seeded cubes
     c = world.client()
     path = tmp_path / "world.json"
     async with RobotClient(c, world.keys, 4) as robot, RobotClient(c, world.keys, 5) as other:
@@ -509,7 +510,7 @@ async def test_checkpoint_load_and_resume(world_factory: WorldFactory, tmp_path:
         await robot.wait_done()
         await world.admin(c, "add_cubes", poses=[[1.0, 1.9, 0.1]])
         await world.admin(c, "pause")
-        saved = await world.admin(c, "checkpoint", path=str(path))
+        saved = await world.admin(c, "checkpoint", path=path.name)
         odometry = await robot.sensor("odometry")
         assert saved["t"] == world.sim.t
         live = world.sim
@@ -554,12 +555,12 @@ async def test_a_resumed_body_is_reclaimed_by_the_first_process_to_register_it(
 ) -> None:
     """A checkpoint holds no credential: any process registering the id reclaims the inert
     body where it stood; once it is live, a second process is refused."""
-    world = await world_factory(EMPTY)
+    world = await world_factory(EMPTY, out_dir=str(tmp_path))
     c = world.client()
     path = tmp_path / "world.json"
     async with RobotClient(c, world.keys, 1) as robot:
         await robot.register(pose=[1.0, 1.0, 0.0])
-        await world.admin(c, "checkpoint", path=str(path))
+        await world.admin(c, "checkpoint", path=path.name)
         assert "secret" not in path.read_text()
         old_claim = robot.claim
     resumed = await world_factory(sim=checkpoint.load(path))
