@@ -9,8 +9,10 @@ import time
 import uuid
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
+import pytest
 import pytest_asyncio
 import zenoh
 
@@ -47,6 +49,7 @@ class SecureSwarm:
     keys: Keys
     operator: zenoh.Session
     heard: Heard
+    out_dir: Path
     sessions: list[zenoh.Session] = field(default_factory=list)
 
     def session_as(self, user: str, password: str | None = None) -> zenoh.Session:
@@ -95,6 +98,7 @@ class SecureSwarm:
     async def goes_on(self) -> None:
         """The swarm carries on: its clock advances and both robots hold their bodies,
         and each keeps acking the world's rounds."""
+        await self.wait_alive(set(ROBOTS))
         acks = {r: len(self.heard.on_key(f"/robot/{r}/ack")) for r in ROBOTS}
         await self.advance(1.0)
         await self.wait_alive(set(ROBOTS))
@@ -103,16 +107,17 @@ class SecureSwarm:
 
 
 @pytest_asyncio.fixture(scope="module", loop_scope="module")
-async def swarm() -> AsyncIterator[SecureSwarm]:
+async def swarm(tmp_path_factory: pytest.TempPathFactory) -> AsyncIterator[SecureSwarm]:
     launcher = Launcher(world_name=f"sec-{uuid.uuid4().hex[:6]}", echo=False, robot_ids=range(4))
+    out_dir = tmp_path_factory.mktemp("world-out")
     try:
-        await launcher.start_world(WORLD_ARGS)
+        await launcher.start_world([*WORLD_ARGS, "--out-dir", str(out_dir)])
         operator = launcher.open_session("operator")
         heard = Heard()
         loop = asyncio.get_running_loop()
         keys = Keys(launcher.world_name)
         sub = operator.declare_subscriber(f"{keys.root}/**", net.to_loop(loop, heard.on))
-        deployed = SecureSwarm(launcher, keys, operator, heard)
+        deployed = SecureSwarm(launcher, keys, operator, heard, out_dir)
         for rid in ROBOTS:
             await launcher.start_robot(rid, ["--strategy", "wander", "--autostart"])
         await deployed.wait_alive(set(ROBOTS))

@@ -173,3 +173,28 @@ async def test_a_dead_robots_body_stays_its_own(swarm: SecureSwarm) -> None:
     assert {"event": "robot_reclaimed", "robot": 1} in [
         {"event": e["event"], "robot": e.get("id")} for e in since
     ], since
+
+
+@pytest.mark.parametrize(
+    "path", ["../escape.png", "/tmp/escape.png", "a/../../escape.png", "link/x.png", "x" * 4000]
+)
+async def test_admin_paths_stay_in_the_worlds_output_directory(
+    swarm: SecureSwarm, path: str
+) -> None:
+    """Even the operator writes only inside the world's --out-dir, never through a link."""
+    outside = swarm.out_dir.parent / "outside"
+    outside.mkdir(exist_ok=True)
+    link = swarm.out_dir / "link"
+    if not link.exists():
+        link.symlink_to(outside, target_is_directory=True)
+    operator = swarm.session_as("operator")
+    for op in ("snapshot", "checkpoint"):
+        replies = await net.query(operator, swarm.keys.admin(op), dumps({"path": path}), 5.0)
+        assert len(replies) == 1 and replies[0].err is not None, (op, path)
+        assert len(replies[0].err.payload.to_bytes()) < 400, "the error does not echo the path"
+    assert not list(outside.iterdir()) and not (swarm.out_dir.parent / "escape.png").exists()
+    # The control: a plain name is written inside it.
+    ok = await net.query(operator, swarm.keys.admin("snapshot"), dumps({"path": "in.png"}), 5.0)
+    assert ok and ok[0].ok is not None and (swarm.out_dir / "in.png").is_file()
+    (swarm.out_dir / "in.png").unlink()
+    await swarm.goes_on()
