@@ -16,17 +16,20 @@ from world.argtypes import endpoint
 from world.security import DEFAULT_LISTEN, Deployment, DeploymentError
 
 
-def robot_ids(text: str) -> list[int]:
+def robot_count_or_ids(text: str) -> list[int]:
     """`4` is robots 1..4; `0-3` or `1,5,9` name the ids."""
+    return list(range(1, int(text) + 1)) if text.isdigit() else robot_ids(text)
+
+
+def robot_ids(text: str) -> list[int]:
+    """`9`, `9-12` or `1,5,9-12`: the ids named."""
     try:
-        if text.isdigit():
-            return list(range(1, int(text) + 1))
         ids: list[int] = []
         for part in text.split(","):
             lo, _, hi = part.partition("-")
             ids += range(int(lo), int(hi or lo) + 1)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"not a robot count or id list: {text!r}") from None
+        raise argparse.ArgumentTypeError(f"not a robot id list like 9 or 1-4,9: {text!r}") from None
     if not ids or min(ids) < 0 or max(ids) > 9999:
         raise argparse.ArgumentTypeError(f"robot ids must lie in 0..9999: {text!r}")
     return ids
@@ -43,8 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     init.add_argument("dir", type=Path)
     init.add_argument(
         "--robots",
-        type=robot_ids,
-        default=robot_ids("8"),
+        type=robot_count_or_ids,
+        default=robot_count_or_ids("8"),
         metavar="N|IDS",
         help="robots to issue: a count (ids 1..N) or ids like 0-3,7 (default 8)",
     )
@@ -100,7 +103,15 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _span(ids: list[int]) -> str:
-    return f"{ids[0]}..{ids[-1]} ({len(ids)})" if ids else "none"
+    """`1-4,9 (5)`: the ids as the --robots syntax writes them."""
+    runs: list[list[int]] = []
+    for n in ids:
+        if runs and n == runs[-1][1] + 1:
+            runs[-1][1] = n
+        else:
+            runs.append([n, n])
+    text = ",".join(f"{a}-{b}" if b > a else str(a) for a, b in runs)
+    return f"{text} ({len(ids)})" if ids else "none"
 
 
 if __name__ == "__main__":

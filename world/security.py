@@ -12,6 +12,7 @@ the Zenoh link").
 
 from __future__ import annotations
 
+import base64
 import json
 import os
 import secrets
@@ -166,7 +167,14 @@ class Deployment:
 
     @property
     def robot_ids(self) -> list[int]:
-        return [int(n) for n in self._read()["robots"]]
+        """The robots whose configs are in the directory: a robot host needs only those,
+        `ca.pem` and (for `--id auto`) `observer.json5`, never the issuer's files."""
+        ids = []
+        for path in self.root.glob("robot-*.json5"):
+            number = path.name.removeprefix("robot-").removesuffix(".json5")
+            if number.isdigit():
+                ids.append(int(number))
+        return sorted(ids)
 
     @property
     def connect(self) -> str:
@@ -221,6 +229,7 @@ class Deployment:
         dictionary = self.root / "users.txt"
         _write_text(dictionary, "".join(f"{u}:{p}\n" for u, p in passwords.items()))
         ca = str(self.root / "ca.pem")
+        ca_inline = base64.b64encode((self.root / "ca.pem").read_bytes()).decode()
         router = {
             "mode": "router",
             "listen": {"endpoints": [state["listen"]]},
@@ -246,16 +255,22 @@ class Deployment:
         _write(self.root / f"{ROUTER}.json5", router)
         for user, password in passwords.items():
             if user != ROUTER:
-                _write(self.root / f"{user}.json5", _client(state["connect"], ca, user, password))
+                config = _client(state["connect"], ca_inline, user, password)
+                _write(self.root / f"{user}.json5", config)
 
 
-def _client(connect: str, ca: str, user: str, password: str) -> dict[str, Any]:
+def _client(connect: str, ca_base64: str, user: str, password: str) -> dict[str, Any]:
+    """A self-contained config: the CA is inline, so the file alone lets a process on any
+    host log in (a robot host needs nothing else)."""
     return {
         "mode": "client",
         "connect": {"endpoints": [connect]},
         "scouting": {"multicast": {"enabled": False}},
         "transport": {
-            "link": {"tls": {"root_ca_certificate": ca}, "tx": {"lease": 3000, "keep_alive": 4}},
+            "link": {
+                "tls": {"root_ca_certificate_base64": ca_base64},
+                "tx": {"lease": 3000, "keep_alive": 4},
+            },
             "auth": {"usrpwd": {"user": user, "password": password}},
         },
     }

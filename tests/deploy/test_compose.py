@@ -178,9 +178,8 @@ def test_compose_swarm_carries_on_after_a_robot_container_is_killed(project: Pro
     )
     with pytest.raises(zenoh.ZError):
         zenoh.open(stranger).close()
-    conf = zenoh.Config.from_file(str(keys / "operator.json5"))  # paths inside the container
+    conf = zenoh.Config.from_file(str(keys / "operator.json5"))  # self-contained: the CA inline
     conf.insert_json5("connect/endpoints", json.dumps([f"tls/127.0.0.1:{port}"]))
-    conf.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(str(keys / "ca.pem")))
     project.session = zenoh.open(conf)
 
     # Every robot registered with an id of its own, and simulated time moves.

@@ -47,13 +47,13 @@ class Message:
 def bare_server() -> WorldServer:
     sim = Simulation(Scenario(noise=NoiseModel.off()))
     sim.spawn(1, Pose(1.0, 1.0, 0.0))
-    world = WorldServer(sim, KEYS, None, WorldConfig(admin_token="t"))  # type: ignore[arg-type]
+    world = WorldServer(sim, KEYS, None, WorldConfig())  # type: ignore[arg-type]
     world.live_tokens.add(1)
     return world
 
 
 def ack(world: WorldServer, rid: int, seq: int) -> None:
-    body = {"secret": world.sim.record(rid).secret, "seq": seq, "next_t": None}
+    body = {"seq": seq, "next_t": None}
     world._on_ack(Message(KEYS.ack(rid), Payload(dumps(body))))  # type: ignore[arg-type]
 
 
@@ -97,7 +97,7 @@ def test_a_query_flood_is_refused_before_parsing(key: str, budget: float, parsed
 
 def test_camera_queries_have_a_budget_of_their_own() -> None:
     world = bare_server()
-    good = {"secret": world.sim.record(1).secret}
+    good: dict[str, object] = {}
     camera, psd = KEYS.sensor(1, "camera"), KEYS.sensor(1, "psd")
     for _ in range(int(CAMERA_RATE_PER_ROBOT * 1.3)):
         try:
