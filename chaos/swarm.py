@@ -19,7 +19,7 @@ from pathlib import Path
 
 from chaos.errors import ChaosError
 from chaos.netns import Topology
-from robotics.launcher import Launcher, free_port
+from robotics.launcher import Launcher, free_port, listening
 from world.protocol import Keys
 from world.security import robot_user
 
@@ -133,19 +133,13 @@ class Swarm:
         )
 
     async def router_listening(self, timeout: float) -> None:
-        """Until the router accepts TCP connections (ChaosError after `timeout`)."""
-        host, port = self.router_endpoint.split("/", 1)[1].rsplit(":", 1)
+        """Until the router's socket is bound (ChaosError after `timeout`)."""
+        proto = self.router_endpoint.split("/", 1)[0]
         deadline = time.monotonic() + timeout
-        while True:
-            try:
-                _, writer = await asyncio.open_connection(host, int(port))
-            except OSError:
-                if time.monotonic() > deadline or not self.running(ROUTER):
-                    raise ChaosError(f"the router at {self.router_endpoint} is not up") from None
-                await asyncio.sleep(0.05)
-                continue
-            writer.close()
-            return
+        while not listening(self.launcher.children[ROUTER].process.pid, self.router_port, proto):
+            if time.monotonic() > deadline or not self.running(ROUTER):
+                raise ChaosError(f"the router at {self.router_endpoint} is not up")
+            await asyncio.sleep(0.05)
 
     async def start_world(self, resume: bool = False) -> None:
         hub = self.topology.hub_ip if self.topology else "127.0.0.1"

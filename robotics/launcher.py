@@ -44,9 +44,34 @@ ROUTER_UP_S = 30.0
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    """A port free for TCP and for UDP on loopback (a router may listen on either)."""
+    while True:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = int(s.getsockname()[1])
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as u:
+            try:
+                u.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+        return port
+
+
+def listening(pid: int, port: int, transport: str) -> bool:
+    """Whether process `pid` (in whatever network namespace it runs) has a socket bound to
+    `port`: a TCP one listening, or for QUIC a UDP one.  Read from /proc, so it works for
+    UDP, which no connection attempt could tell, and across namespaces."""
+    kind, state = ("udp", "07") if transport == "quic" else ("tcp", "0A")
+    for table in (kind, f"{kind}6"):
+        try:
+            lines = Path(f"/proc/{pid}/net/{table}").read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            local, st = line.split()[1], line.split()[3]
+            if int(local.rsplit(":", 1)[1], 16) == port and st == state:
+                return True
+    return False
 
 
 @dataclass
@@ -67,6 +92,9 @@ class Launcher:
     world_name: str = "default"
     echo: bool = True
     secure: bool = True
+    transport: str = "tls"
+    """A secure launch's link: TLS over TCP, or QUIC (`quic`); docs/decisions.md,
+    "Secure links: TLS over TCP, or QUIC"."""
     robot_ids: Sequence[int] = range(0, 65)
     """The robot ids a secure launch issues credentials for."""
     children: dict[str, Child] = field(default_factory=dict)
@@ -74,7 +102,7 @@ class Launcher:
 
     @property
     def endpoint(self) -> str:
-        return f"{'tls' if self.secure else 'tcp'}/{self.host}:{self.port}"
+        return f"{self.transport if self.secure else 'tcp'}/{self.host}:{self.port}"
 
     def prepare(self) -> None:
         """Issue this launch's credentials (once; `start_router` does it if needed)."""
@@ -136,19 +164,19 @@ class Launcher:
         """The router on `endpoint`, once it accepts connections."""
         where = self.net_flags("router") if self.secure else ["--listen", self.endpoint]
         child = await self.spawn("router", "world.router", [*where, "--log-level", "WARNING"])
+        await self.router_up(child)
+        return child
+
+    async def router_up(self, child: Child) -> None:
+        """Until the router's socket is bound (RuntimeError after ROUTER_UP_S)."""
         deadline = asyncio.get_running_loop().time() + ROUTER_UP_S
-        while True:
-            try:
-                _, writer = await asyncio.open_connection(self.host, self.port)
-            except OSError:
-                if child.process.returncode is not None:
-                    raise RuntimeError("swarm-router exited at start") from None
-                if asyncio.get_running_loop().time() > deadline:
-                    raise RuntimeError(f"swarm-router is not up on {self.endpoint}") from None
-                await asyncio.sleep(0.05)
-                continue
-            writer.close()
-            return child
+        proto = self.endpoint.split("/", 1)[0]
+        while not listening(child.process.pid, self.port, proto):
+            if child.process.returncode is not None:
+                raise RuntimeError("swarm-router exited at start")
+            if asyncio.get_running_loop().time() > deadline:
+                raise RuntimeError(f"swarm-router is not up on {self.endpoint}")
+            await asyncio.sleep(0.05)
 
     async def start_world(self, args: Sequence[str] = ()) -> Child:
         """The world (and the router first, if it is not running yet)."""

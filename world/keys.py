@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from world.argtypes import endpoint
-from world.security import DEFAULT_LISTEN, Deployment, DeploymentError
+from world.security import DEFAULT_LISTEN, SECURE_TRANSPORTS, Deployment, DeploymentError
 
 
 def robot_count_or_ids(text: str) -> list[int]:
@@ -38,7 +38,7 @@ def robot_ids(text: str) -> list[int]:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="swarm-keys",
-        description="Issue TLS certificates, passwords and access-controlled Zenoh configs "
+        description="Issue a CA and the router's certificate (for QUIC or TLS), passwords and access-controlled Zenoh configs "
         "for a router, a world, an operator, an observer and N robots.",
     )
     sub = p.add_subparsers(dest="command", required=True)
@@ -64,15 +64,15 @@ def build_parser() -> argparse.ArgumentParser:
         type=endpoint,
         default=DEFAULT_LISTEN,
         metavar="ENDPOINT",
-        help=f"the router's TLS endpoint (default {DEFAULT_LISTEN}; tls/0.0.0.0:7447 "
-        "for other hosts)",
+        help=f"the router's endpoint, tls/ or quic/ (default {DEFAULT_LISTEN}; "
+        "tls/0.0.0.0:7447 for other hosts)",
     )
     init.add_argument(
         "--connect",
         type=endpoint,
         default=None,
         metavar="ENDPOINT",
-        help="what clients dial (default tls/<first --host>:<listen port>)",
+        help="what clients dial (default <listen protocol>/<first --host>:<listen port>)",
     )
     add = sub.add_parser("add-robot", help="issue more robots (restart the router after)")
     add.add_argument("dir", type=Path)
@@ -84,10 +84,12 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.command == "init":
-            if args.listen.split("/", 1)[0] != "tls" or (
-                args.connect and args.connect.split("/", 1)[0] != "tls"
-            ):
-                print("swarm-keys: endpoints must be tls/HOST:PORT", file=sys.stderr)
+            protocols = {e.split("/", 1)[0] for e in (args.listen, args.connect) if e}
+            if not protocols <= set(SECURE_TRANSPORTS):
+                print(
+                    "swarm-keys: endpoints must be tls/HOST:PORT or quic/HOST:PORT",
+                    file=sys.stderr,
+                )
                 return 2
             dep = Deployment.init(
                 args.dir, args.robots, hosts=args.host, listen=args.listen, connect=args.connect

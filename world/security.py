@@ -23,12 +23,30 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from world.net import LEASE_MS
+
 ROUTER, WORLD, OPERATOR, OBSERVER = "router", "world", "operator", "observer"
 SERVICES = (ROUTER, WORLD, OPERATOR, OBSERVER)
 ROOT = "swarm/*"
 """Policies hold for every world name on the router (`swarm/<world>/...`)."""
 DEFAULT_LISTEN = "tls/127.0.0.1:7447"
+SECURE_TRANSPORTS = ("tls", "quic")
+"""TLS over TCP by default, QUIC (TLS 1.3 over UDP) on request; docs/decisions.md,
+"Secure links: TLS over TCP, or QUIC"."""
+ROUTER_SNDBUF = 4 * 1024 * 1024
+"""The router's socket send buffer on TLS links.  Zenoh's TLS link closes (at lease
+expiry) only once a blocked write returns, so a buffer that absorbs a cut-off robot's
+traffic for longer than the lease lets its tokens go on time (capped by the kernel's
+net.core.wmem_max)."""
 CERT_DAYS = 825
+LEASE = {
+    "lease": LEASE_MS,
+    "keep_alive": 4,
+    "queue": {"congestion_control": {"block": {"wait_before_close": 1_000 * LEASE_MS}}},
+}
+"""A hung or cut-off process loses its tokens within seconds, as without security.  Over
+TLS a write blocked on a cut-off link also holds back the lease's expiry, so a link
+blocked as long as the lease is closed too (Zenoh's default waits 5 s)."""
 
 ALL = (
     "put",
@@ -106,10 +124,15 @@ def _rules_for(user: str, robot_id: int | None) -> list[dict[str, Any]]:
         f"radio/to/{n}/from/*",
         "radio/to/all/from/*",
     ]
+    said = [*(f"robot/{n}/{k}" for k in ("ack", "lcd", "status")), f"radio/to/*/from/{n}"]
     return [
         *_reader(user, inbox, ["world/alive", "alive/*"]),
-        _rule(f"{user}-say", ["put"], [f"robot/{n}/{k}" for k in ("ack", "lcd", "status")]),
-        _rule(f"{user}-radio", ["put"], [f"radio/to/*/from/{n}"]),
+        _rule(f"{user}-say", ["put"], said),
+        # Told which subscriptions exist (their key expressions, no data): its publishers'
+        # matching status depends on it (subscriber-gated publishing, a sender waiting
+        # for its receivers), and a subscription such as the world's `robot/*/ack` is
+        # wider than any key the robot may use, so it cannot be narrowed to those.
+        _rule(f"{user}-heard-by", ["declare_subscriber"], ["**"], "egress"),
         _rule(f"{user}-ask", ASK, [f"robot/{n}/**"]),
         _rule(f"{user}-token", ["liveliness_token"], [f"alive/{n}"], "ingress"),
     ]
@@ -199,12 +222,13 @@ class Deployment:
         names = ["localhost", "127.0.0.1", *hosts]
         _issue_certificates(root, names)
         port = listen.rsplit(":", 1)[-1]
+        proto = listen.split("/", 1)[0]
         dep = cls(root.resolve())
         _write(
             dep.manifest,
             {
                 "listen": listen,
-                "connect": connect or f"tls/{(list(hosts) or ['localhost'])[0]}:{port}",
+                "connect": connect or f"{proto}/{(list(hosts) or ['localhost'])[0]}:{port}",
                 "robots": [],
                 "passwords": {u: secrets.token_urlsafe(24) for u in SERVICES},
             },
@@ -240,7 +264,9 @@ class Deployment:
                         "listen_certificate": str(self.root / "router.pem"),
                         "listen_private_key": str(self.root / "router.key"),
                         "root_ca_certificate": ca,
-                    }
+                        "so_sndbuf": ROUTER_SNDBUF,
+                    },
+                    "tx": LEASE,
                 },
                 "auth": {
                     "usrpwd": {
@@ -269,7 +295,7 @@ def _client(connect: str, ca_base64: str, user: str, password: str) -> dict[str,
         "transport": {
             "link": {
                 "tls": {"root_ca_certificate_base64": ca_base64},
-                "tx": {"lease": 3000, "keep_alive": 4},
+                "tx": LEASE,
             },
             "auth": {"usrpwd": {"user": user, "password": password}},
         },

@@ -19,7 +19,7 @@ from chaos.swarm import ChaosLauncher, Swarm
 from robotics.runtime import connect
 from tests.chaos.conftest import show, small_config
 from tests.chaos.test_robot_faults import CLUSTER_LIMIT_S, PATIENT_S, invariants_held
-from world.net import NetOptions
+from world.security import robot_user
 
 WAIT_S = 60.0
 
@@ -80,7 +80,7 @@ async def test_radio_between_hosts_works_while_the_world_is_dead(tmp_path: Path)
     try:
         await swarm.start_router()
         await swarm.router_listening(WAIT_S)
-        session = await connect(NetOptions(connect=(swarm.router_endpoint,), mode="client"), WAIT_S)
+        session = await connect(launcher.net_options("operator"), WAIT_S)
         observer = Observer(session, swarm.keys)
         observer.declare()
         await swarm.start_world()
@@ -88,7 +88,7 @@ async def test_radio_between_hosts_works_while_the_world_is_dead(tmp_path: Path)
         killed = time.time()
         await swarm.kill("world")
         assert await observer.wait(lambda: observer.world_gone_since(killed), WAIT_S)
-        common = ["--world", launcher.world_name, "--connect", swarm.router_endpoint]
+        common = ["--world", launcher.world_name]
         for host in (1, 2):
             await asyncio.to_thread(topology.add_host, host)
         await launcher.spawn(
@@ -101,8 +101,7 @@ async def test_radio_between_hosts_works_while_the_world_is_dead(tmp_path: Path)
                 "--expect",
                 "30",
                 *common,
-                "--listen",
-                f"tcp/{topology.host_ip(2)}:0",
+                *swarm.net_flags(robot_user(2)),
             ],
             topology.exec_prefix(2),
         )
@@ -120,8 +119,7 @@ async def test_radio_between_hosts_works_while_the_world_is_dead(tmp_path: Path)
                 "--receivers",
                 "2",
                 *common,
-                "--listen",
-                f"tcp/{topology.host_ip(1)}:0",
+                *swarm.net_flags(robot_user(1)),
             ],
             topology.exec_prefix(1),
         )

@@ -7,14 +7,16 @@
 
 Both run the real runtime (`run_robot`: Zenoh session, liveliness, registration,
 lockstep acks).  Handshake before any counted message, so that nothing is sent before
-the receivers' radio subscriptions are known to the sender:
-  - the sender pings `radio/to/all/from/<id>` with a foreign message (v = 99), which a
-    Radio counts as foreign without drawing from its loss generator;
-  - a receiver whose Radio has counted a foreign message answers on `test/<id>/pong`;
+the receivers' radio subscriptions are known to the sender.  It uses only radio keys,
+which a secured robot may use (docs/protocol.md, "Security"), with foreign messages
+(v = 99) that a Radio counts as foreign without drawing from its loss generator:
+  - the sender pings `radio/to/all/from/<id>`;
+  - a receiver whose Radio has counted a foreign message answers `pong` on
+    `radio/to/<sender>/from/<id>`;
   - the sender also waits until its unicast keys match a subscriber.
 A receiver prints one JSON line (its stats and what it got) when every expected
-message is accounted for (received or lost), and says `test/<id>/done`; the sender
-exits when every receiver is done.
+message is accounted for (received or lost), and answers `done` the same way; the
+sender exits when every receiver is done.
 """
 
 from __future__ import annotations
@@ -34,8 +36,8 @@ from world.protocol import dumps
 WAIT_S = 60.0
 
 
-def test_key(devices: Devices, robot_id: int | str, what: str) -> str:
-    return f"{devices.keys.root}/test/{robot_id}/{what}"
+def answer(devices: Devices, to: int, robot_id: int, what: str) -> None:
+    devices.session.put(devices.keys.radio(to, robot_id), dumps({"v": 99, what: True}))
 
 
 async def send(devices: Devices, args: argparse.Namespace) -> None:
@@ -44,16 +46,17 @@ async def send(devices: Devices, args: argparse.Namespace) -> None:
     pongs: set[int] = set()
     done: set[int] = set()
 
-    def on_reply(sample: zenoh.Sample, into: set[int]) -> None:
-        into.add(int(str(sample.key_expr).split("/")[-2]))
+    def on_reply(sample: zenoh.Sample) -> None:
+        msg = json.loads(sample.payload.to_bytes())
+        peer = int(str(sample.key_expr).rsplit("/", 1)[-1])
+        for what, into in (("pong", pongs), ("done", done)):
+            if msg.get(what):
+                into.add(peer)
 
     subs = [
         devices.session.declare_subscriber(
-            test_key(devices, "*", "pong"), net.to_loop(loop, lambda s: on_reply(s, pongs))
-        ),
-        devices.session.declare_subscriber(
-            test_key(devices, "*", "done"), net.to_loop(loop, lambda s: on_reply(s, done))
-        ),
+            devices.keys.radio(args.id, "*"), net.to_loop(loop, on_reply)
+        )
     ]
     unicast = [(int(to), int(n)) for to, n in (u.split(":") for u in args.unicast)]
     pubs = [devices.session.declare_publisher(devices.keys.radio(to, args.id)) for to, _ in unicast]
@@ -80,10 +83,16 @@ async def send(devices: Devices, args: argparse.Namespace) -> None:
 async def recv(devices: Devices, args: argparse.Namespace) -> None:
     radio, got = devices.radio, []
     accounted = ("received", "lost", "out_of_range", "overflow")
+    senders: set[int] = set()
+    pinged = devices.session.declare_subscriber(
+        devices.keys.radio("all", "*"),
+        lambda s: senders.add(int(str(s.key_expr).rsplit("/", 1)[-1])),
+    )
     async with asyncio.timeout(WAIT_S):
-        while radio.stats["foreign"] == 0:
+        while radio.stats["foreign"] == 0 or not senders:
             await asyncio.sleep(0.01)
-        devices.session.put(test_key(devices, args.id, "pong"), b"{}")
+        for sender in sorted(senders):
+            answer(devices, sender, args.id, "pong")
         while True:
             while (msg := await radio.receive(timeout=0.0)) is not None:
                 got.append([msg.sender, msg.body.get("n"), msg.body.get("to"), msg.broadcast])
@@ -91,7 +100,9 @@ async def recv(devices: Devices, args: argparse.Namespace) -> None:
                 break
             await asyncio.sleep(0.005)
     print(json.dumps({"role": "recv", "stats": dict(radio.stats), "got": got}), flush=True)
-    devices.session.put(test_key(devices, args.id, "done"), b"{}")
+    pinged.undeclare()
+    for sender in sorted(senders):
+        answer(devices, sender, args.id, "done")
     await asyncio.sleep(0.2)  # let the put leave before the session closes
 
 

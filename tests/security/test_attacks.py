@@ -22,13 +22,14 @@ from world.protocol import dumps
 pytestmark = [pytest.mark.slow, pytest.mark.asyncio(loop_scope="module")]
 
 
-def _client(swarm: SecureSwarm, *, tls: bool = True, ca: bool = True) -> zenoh.Config:
-    """A stock client of the router without any user name."""
+def _client(swarm: SecureSwarm, *, link: str = "", ca: bool = True) -> zenoh.Config:
+    """A stock client of the router without any user name, over the router's link or
+    another protocol on its port."""
     assert swarm.launcher.deployment is not None
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
     conf.insert_json5("scouting/multicast/enabled", "false")
-    endpoint = swarm.launcher.endpoint if tls else f"tcp/127.0.0.1:{swarm.launcher.port}"
+    endpoint = f"{link}/127.0.0.1:{swarm.launcher.port}" if link else swarm.launcher.endpoint
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
     if ca:
         ca_file = str(swarm.launcher.deployment.root / "ca.pem")
@@ -36,13 +37,16 @@ def _client(swarm: SecureSwarm, *, tls: bool = True, ca: bool = True) -> zenoh.C
     return conf
 
 
-@pytest.mark.parametrize("how", ["no user", "wrong password", "plain tcp", "unknown ca"])
+@pytest.mark.parametrize(
+    "how", ["no user", "wrong password", "plain tcp", "tls over tcp", "unknown ca"]
+)
 async def test_a_process_without_its_credentials_cannot_join(swarm: SecureSwarm, how: str) -> None:
     with pytest.raises(zenoh.ZError):
         if how == "wrong password":
             swarm.session_as("robot-1", password="guessed")
         else:
-            conf = _client(swarm, tls=how != "plain tcp", ca=how != "unknown ca")
+            link = {"plain tcp": "tcp", "tls over tcp": "tls"}.get(how, "")
+            conf = _client(swarm, link=link, ca=how != "unknown ca")
             zenoh.open(conf).close()
     await swarm.goes_on()
 
@@ -197,4 +201,18 @@ async def test_admin_paths_stay_in_the_worlds_output_directory(
     ok = await net.query(operator, swarm.keys.admin("snapshot"), dumps({"path": "in.png"}), 5.0)
     assert ok and ok[0].ok is not None and (swarm.out_dir / "in.png").is_file()
     (swarm.out_dir / "in.png").unlink()
+    await swarm.goes_on()
+
+
+async def test_a_robot_is_told_who_listens_to_what_it_may_say(swarm: SecureSwarm) -> None:
+    """Publishers' matching status works under the policy (subscriber-gated publishing,
+    a radio sender waiting for its receivers): robot 2's radio inbox and the world's
+    ack subscription are wider than any key robot 1 may use, yet robot 1 sees them."""
+    robot_1 = swarm.session_as("robot-1")
+    publishers = [robot_1.declare_publisher(k) for k in (swarm.keys.radio(2, 1), swarm.keys.ack(1))]
+    async with asyncio.timeout(20):
+        while not all(net.has_subscribers(p) for p in publishers):
+            await asyncio.sleep(0.05)
+    for p in publishers:
+        p.undeclare()
     await swarm.goes_on()
