@@ -77,7 +77,7 @@ from world.sim import Simulation
 
 SEED = 1
 WORLD_NAME = "bench"
-ADMIN_TOKEN = "bench"
+ROUND_S = 0.0125
 ROBOT_ID = 1
 WORLD_CUBES = 8
 RAW_KEY = "bench/raw"
@@ -187,8 +187,6 @@ def world_argv(port: int) -> list[str]:
         "--no-noise",
         "--listen",
         f"tcp/127.0.0.1:{port}",
-        "--admin-token",
-        ADMIN_TOKEN,
         "--clock",
         "realtime",
         "--world",
@@ -257,13 +255,10 @@ def ask_until_ok(
         time.sleep(0.02)
 
 
-def register_robot(session: zenoh.Session, keys: Keys) -> str:
-    """Register robot ROBOT_ID, whose liveliness token the caller has declared; returns the
-    robot's secret.  The world refuses a robot whose token it has not seen yet: retried."""
-    sample = ask_until_ok(
-        session, keys.register(ROBOT_ID), dumps({}), retry_on="no liveliness token"
-    )
-    return str(json.loads(sample.payload.to_bytes())["secret"])
+def register_robot(session: zenoh.Session, keys: Keys) -> None:
+    """Register robot ROBOT_ID, whose liveliness token the caller has declared.  The world
+    refuses a robot whose token it has not seen yet: retried."""
+    ask_until_ok(session, keys.register(ROBOT_ID), dumps({}), retry_on="no liveliness token")
 
 
 # query round trips -------------------------------------------------------------------------
@@ -305,10 +300,14 @@ def raw_ok(sample: zenoh.Sample) -> bool:
 
 
 def run_rounds(targets: list[TimedQuery], rounds: int) -> None:
-    """`rounds` rounds of one query per target, in order; each query waits for the last."""
+    """`rounds` rounds of one query per target, in order; each query waits for the last.
+    A round starts ROUND_S after the last one at the earliest: the world grants a robot
+    100 camera queries per second (docs/protocol.md, "Rate limits"); the pause is not timed."""
     for _ in range(rounds):
+        started = time.perf_counter()
         for target in targets:
             timed_query(target)
+        time.sleep(max(0.0, ROUND_S - (time.perf_counter() - started)))
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -344,14 +343,15 @@ def query_benchmark(n: int) -> None:
         world_session = stack.enter_context(client_session(world, world_port))
         raw_session = stack.enter_context(client_session(raw, raw_port))
         stack.enter_context(world_session.liveliness().declare_token(keys.alive(ROBOT_ID)))
-        secret = dumps({"secret": register_robot(world_session, keys)})
-        ask_until_ok(raw_session, RAW_KEY, secret)
+        register_robot(world_session, keys)
+        empty = dumps({})
+        ask_until_ok(raw_session, RAW_KEY, empty)
         targets = [
             TimedQuery(
-                "camera", world_session, keys.sensor(ROBOT_ID, "camera"), secret, camera_ok, []
+                "camera", world_session, keys.sensor(ROBOT_ID, "camera"), empty, camera_ok, []
             ),
-            TimedQuery("psd", world_session, keys.sensor(ROBOT_ID, "psd"), secret, psd_ok, []),
-            TimedQuery("raw", raw_session, RAW_KEY, secret, raw_ok, []),
+            TimedQuery("psd", world_session, keys.sensor(ROBOT_ID, "psd"), empty, psd_ok, []),
+            TimedQuery("raw", raw_session, RAW_KEY, empty, raw_ok, []),
         ]
         run_rounds(targets, WARMUP_QUERIES)
         for t in targets:
