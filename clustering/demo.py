@@ -170,7 +170,13 @@ async def run(args: argparse.Namespace) -> int:
     next_snap = args.snapshot_every or math.inf
     try:
         await launcher.start_world(world_args)
-        log.warning("world %r on %s", launcher.world_name, launcher.endpoint)
+        log.warning(
+            "world %r on %s; swarm-ctl joins with --world %s %s",
+            launcher.world_name,
+            launcher.endpoint,
+            launcher.world_name,
+            launcher.joining(),
+        )
         if args.view:
             await launcher.spawn(
                 "viewer",

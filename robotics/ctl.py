@@ -72,7 +72,10 @@ async def admin(
 ) -> dict[str, Any]:
     replies = await net.query(session, keys.admin(op), dumps(fields), timeout=5.0)
     if not replies:
-        raise RuntimeError("the world does not answer")
+        raise RuntimeError(
+            "the world does not answer (it is down, or this login may not call admin "
+            "operations: only the operator's may)"
+        )
     reply = replies[0]
     if reply.ok is None:
         raise RuntimeError(reply.err.payload.to_bytes().decode() if reply.err else "refused")

@@ -130,6 +130,12 @@ class Launcher:
             return net.NetOptions(connect=(self.endpoint,))
         return net.NetOptions(config_file=str(self._config(user)), mode=None)
 
+    def joining(self) -> str:
+        """How another process joins this launch as the operator (for the log)."""
+        if not self.secure:
+            return f"--connect {self.endpoint}"
+        return f"--zenoh-config {self._config('operator')} (deleted at exit)"
+
     def open_session(self, user: str = "operator") -> zenoh.Session:
         return net.open_session(self.net_options(user))
 
@@ -289,6 +295,7 @@ async def launch(args: argparse.Namespace) -> int:
         loop.add_signal_handler(sig, stop.set)
     try:
         await launcher.start_world(args.world_arg)
+        log.info("swarm-ctl and swarm-view join with %s", launcher.joining())
         for rid in range(1, args.robots + 1):
             await launcher.start_robot(
                 rid, ["--strategy", args.strategy, "--autostart", *args.robot_arg]
