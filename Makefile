@@ -14,7 +14,7 @@ $(BIN)/.installed: pyproject.toml
 install: $(BIN)/.installed
 
 demo: $(BIN)/.installed
-	$(BIN)/swarm-demo
+	$(BIN)/swarm-demo --seed 4
 
 lint: $(BIN)/.installed
 	$(BIN)/ruff check .
