@@ -18,9 +18,11 @@
 #
 # Security (docs/protocol.md, "Security"): the one-shot `keys` service runs swarm-keys on
 # first start, into the `keys` volume: a CA, the router's TLS certificate, a password per
-# process and the router's access policy. Every other service is a Zenoh client that logs
-# in with its own credentials over TLS; the router is the only way in, and it lets each
-# process touch only its own keys. Robots with --id auto take the lowest free issued id.
+# process and the router's access policy. It then hands each service its own share in a
+# volume of its own: the router its certificate, key and password list, the world its
+# login, the robots theirs (and the observer's, to pick a free id), the progress printer
+# and viewer the operator's. Every other service is a Zenoh client that logs in over TLS;
+# the router is the only way in, and it lets each process touch only its own keys.
 #
 # Network: explicit endpoints, multicast scouting off (world/net.py). Every process
 # connects to the router, which outlives the world: robot-to-robot radio and liveliness go
@@ -38,30 +40,47 @@ x-swarm: &swarm
   # tini as PID 1: SIGTERM reaches the process (which stops its motors and withdraws its
   # liveliness token), and `docker compose stop` does not wait out its 10 s timeout.
   init: true
-  volumes:
-    - "${SWARM_KEYS:-keys}:/keys"
   depends_on:
     keys:
       condition: service_completed_successfully
 
+# The issuer's volume holds every credential; each service mounts only its own share of
+# them, filled by the keys service, at the path the configs name (/keys/deployment).
 volumes:
   keys:
+  keys-router:
+  keys-world:
+  keys-robots:
+  keys-operator:
 
 services:
   keys:
     <<: *swarm
     depends_on: []
-    # Root only to own the volume; the credentials are then handed to the swarm user.
+    # Root only to own the volumes; the credentials are then handed to the swarm user.
     user: "0:0"
+    volumes:
+      - "${SWARM_KEYS:-keys}:/keys"
+      - "keys-router:/share/router"
+      - "keys-world:/share/world"
+      - "keys-robots:/share/robots"
+      - "keys-operator:/share/operator"
     entrypoint: ["sh", "-c"]
     command:
       - >-
-        test -f /keys/deployment/deployment.json ||
-        { swarm-keys init /keys/deployment --robots ${SWARM_ROBOTS:-1-32} --host router
-        --listen tls/0.0.0.0:7447 && chown -R swarm:swarm /keys; }
+        set -e; d=/keys/deployment;
+        test -f $$d/deployment.json ||
+        swarm-keys init $$d --robots ${SWARM_ROBOTS:-1-32} --host router --listen tls/0.0.0.0:7447;
+        cp $$d/router.json5 $$d/router.pem $$d/router.key $$d/ca.pem $$d/users.txt /share/router/;
+        cp $$d/world.json5 /share/world/;
+        cp $$d/robot-*.json5 $$d/observer.json5 /share/robots/;
+        cp $$d/operator.json5 /share/operator/;
+        chown -R swarm:swarm /keys /share; chmod 0600 /share/*/*
 
   router:
     <<: *swarm
+    volumes:
+      - "keys-router:/keys/deployment"
     command: ["swarm-router", "--zenoh-config", "/keys/deployment/router.json5"]
     ports:
       - "127.0.0.1:${SWARM_PORT-7447}:7447"
@@ -77,7 +96,7 @@ services:
     # creates as root if it is missing; set SWARM_UID/SWARM_GID to write as yourself.
     user: "${SWARM_UID:-0}:${SWARM_GID:-0}"
     volumes:
-      - "${SWARM_KEYS:-keys}:/keys"
+      - "keys-world:/keys/deployment"
       - "${SWARM_OUT:-./out}:/out"
     command:
       - swarm-world
@@ -90,6 +109,8 @@ services:
 
   robot:
     <<: *swarm
+    volumes:
+      - "keys-robots:/keys/deployment"
     depends_on:
       keys:
         condition: service_completed_successfully
@@ -107,6 +128,8 @@ services:
 
   progress:
     <<: *swarm
+    volumes:
+      - "keys-operator:/keys/deployment"
     depends_on:
       keys:
         condition: service_completed_successfully
@@ -123,6 +146,8 @@ services:
   viewer:
     <<: *swarm
     profiles: [viewer]
+    volumes:
+      - "keys-operator:/keys/deployment"
     depends_on:
       keys:
         condition: service_completed_successfully

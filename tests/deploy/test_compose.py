@@ -193,6 +193,9 @@ def test_compose_swarm_carries_on_after_a_robot_container_is_killed(project: Pro
     # Kill one robot container (SIGKILL: no goodbye) and find out which id it held.
     containers = project("ps", "-q", "robot").split()
     assert len(containers) == ROBOTS, containers
+    # A robot container holds the robots' logins and the observer's, and nothing else.
+    held = set(run(["docker", "exec", containers[0], "ls", "/keys/deployment"]).split())
+    assert held and held <= {f"robot-{i}.json5" for i in range(1, 33)} | {"observer.json5"}, held
     victim = containers[1]
     picks = re.findall(r"robot id auto: took (\d+)", container_logs(victim))
     assert picks, "the robot container did not log its id"
