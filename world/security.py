@@ -44,9 +44,9 @@ LEASE = {
     "keep_alive": 4,
     "queue": {"congestion_control": {"block": {"wait_before_close": 1_000 * LEASE_MS}}},
 }
-"""A hung or cut-off process loses its tokens within seconds, as without security.  Over
-TLS a write blocked on a cut-off link also holds back the lease's expiry, so a link
-blocked as long as the lease is closed too (Zenoh's default waits 5 s)."""
+"""A hung or cut-off process loses its tokens within seconds, as without security; and a
+link whose writes have been blocked for as long as the lease is closed too, not after
+Zenoh's default 5 s."""
 
 ALL = (
     "put",
