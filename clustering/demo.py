@@ -282,8 +282,7 @@ REGISTER_WAIT_S = 120.0
 WALL_BAND_CUBES = 1.7
 """A cube whose centre is within 1.7 edges of a wall (8.5 cm for the 5 cm cubes) counts
 as against it: no robot can get behind it, and the robots leave cubes this near
-(`clustering.walls.FLUSH_M`).  Until session 7 the band was 1.5 edges, and a cube at
-7.8 cm that the robots had left for good counted as free."""
+(`clustering.walls.FLUSH_M`); docs/measurements.md tells why it is not 1.5 edges."""
 
 
 def against_walls(truth: dict[str, Any]) -> int:

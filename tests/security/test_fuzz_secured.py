@@ -16,12 +16,11 @@ from typing import Any
 
 import pytest
 import zenoh
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings
 
 from tests.robotics.support import RecordingLauncher
 from tests.security.conftest import ROBOTS, WORLD_ARGS, Heard
-from tests.world.test_fuzz import LoopThread, encode, is_safe_admin, key_for, messages
+from tests.world.test_fuzz import FUZZ, LoopThread, batches, send_batch
 from world import net
 from world.protocol import Keys
 
@@ -75,26 +74,10 @@ def deployed() -> Iterator[Deployed]:
 
 
 async def _throw(d: Deployed, env: Any, batch: list[Any]) -> None:
-    for user, session in d.fuzzers.items():
-        tokens = []
-        for (kind, rid, name), spec in batch:
-            payload = encode(spec, env)
-            if kind == "admin" and not is_safe_admin(str(name), payload):
-                continue
-            try:
-                key = key_for(env, kind, rid, name)
-                if kind == "token":
-                    tokens.append(session.liveliness().declare_token(key))
-                elif kind == "ack":
-                    session.put(key, payload or b"")
-                else:
-                    replies = await net.query(session, key, payload, timeout=10.0)
-                    # The world answers what reaches it once; what the policy denies, nobody.
-                    assert len(replies) <= 1, (user, key, replies)
-            except zenoh.ZError:
-                continue
-        for token in tokens:
-            token.undeclare()
+    """The batch from each fuzzer: the world answers what reaches it once; what the
+    policy denies, nobody."""
+    for session in d.fuzzers.values():
+        await send_batch(session, env, batch, every_query_arrives=False)
 
 
 def test_the_fuzz_corpus_against_a_secured_swarm(deployed: Deployed) -> None:
@@ -102,14 +85,8 @@ def test_the_fuzz_corpus_against_a_secured_swarm(deployed: Deployed) -> None:
         world=SimpleNamespace(keys=deployed.keys), victim=SimpleNamespace(claim="v" * 32)
     )
 
-    @settings(
-        max_examples=40,
-        deadline=None,
-        derandomize=True,
-        database=None,
-        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-    )
-    @given(batch=st.lists(messages, min_size=1, max_size=4))
+    @settings(FUZZ, max_examples=40)
+    @given(batch=batches)
     def one_batch(batch: list[Any]) -> None:
         deployed.bg.run(_throw(deployed, env, batch), WAIT_S)
 

@@ -277,8 +277,13 @@ def is_safe_admin(op: str, payload: bytes | None) -> bool:
     return True
 
 
-async def throw(env: Env, batch: list[Any]) -> None:
-    tokens = []
+async def send_batch(
+    session: zenoh.Session, env: Any, batch: list[Any], every_query_arrives: bool = True
+) -> list[str]:
+    """Send `batch` from `session`; the kinds of message that went out.  Every listener
+    answers every query it receives, even garbage, exactly once; without
+    `every_query_arrives` (a router's policy may drop a query) a query gets at most one."""
+    tokens, sent = [], []
     for (kind, rid, name), spec in batch:
         payload = encode(spec, env)
         if kind == "admin" and not is_safe_admin(str(name), payload):
@@ -286,19 +291,25 @@ async def throw(env: Env, batch: list[Any]) -> None:
         try:
             key = key_for(env, kind, rid, name)
             if kind == "token":
-                tokens.append(env.fuzzer.liveliness().declare_token(key))
+                tokens.append(session.liveliness().declare_token(key))
             elif kind == "ack":
-                env.fuzzer.put(key, payload or b"")
+                session.put(key, payload or b"")
             else:
-                replies = await net.query(env.fuzzer, key, payload, timeout=10.0)
-                # Every listener answers every query, even garbage, exactly once.
-                assert len(replies) == 1, (key, payload and payload[:100], replies)
+                replies = await net.query(session, key, payload, timeout=10.0)
+                expected = (1,) if every_query_arrives else (0, 1)
+                assert len(replies) in expected, (key, payload and payload[:100], replies)
         except zenoh.ZError:
             continue  # not a valid key expression on the client side: nothing was sent
-        env.sent[kind] = env.sent.get(kind, 0) + 1
+        sent.append(kind)
     await asyncio.sleep(0)
     for token in tokens:
         token.undeclare()
+    return sent
+
+
+async def throw(env: Env, batch: list[Any]) -> None:
+    for kind in await send_batch(env.fuzzer, env, batch):
+        env.sent[kind] = env.sent.get(kind, 0) + 1
 
 
 async def answers_status(env: Env) -> dict[str, Any]:
@@ -340,15 +351,20 @@ REGRESSIONS: list[list[Any]] = [
 ]
 
 
+FUZZ = settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+"""Seeded (derandomized), no example database: every run throws the same garbage."""
+batches = st.lists(messages, min_size=1, max_size=4)
+
+
 def test_garbage_on_every_key_leaves_the_world_alive_and_correct(env: Env) -> None:
-    @settings(
-        max_examples=150,
-        deadline=None,
-        derandomize=True,
-        database=None,
-        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-    )
-    @given(batch=st.lists(messages, min_size=1, max_size=4))
+    @FUZZ
+    @given(batch=batches)
     def one_batch(batch: list[Any]) -> None:
         env.bg.run(throw(env, batch))
         env.bg.run(answers_status(env))  # also lets the world handle the acks sent before
