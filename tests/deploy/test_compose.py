@@ -17,6 +17,7 @@ import secrets
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -26,6 +27,7 @@ from typing import Any
 import pytest
 import zenoh
 
+from tests.deploy.follow import LogFollower
 from world.protocol import Keys
 
 pytestmark = [pytest.mark.slow, pytest.mark.docker, pytest.mark.timeout(1800)]
@@ -78,10 +80,21 @@ class Project:
     timings: dict[str, float] = field(default_factory=dict)
     session: zenoh.Session | None = None
     keys: Keys = field(default_factory=Keys)
+    _metrics: threading.Event | None = None
 
     def __call__(self, *args: str, timeout: float = 900) -> str:
         cmd = [*self.compose, "-f", str(COMPOSE_FILE), "-p", self.name, *args]
         return run(cmd, env=self.env, timeout=timeout)
+
+    def metrics_seen(self, timeout: float) -> None:
+        """Until the world publishes its next metrics (it does as its clock moves), at most
+        `timeout` s: the status is asked again on an event, not on a wall-clock period."""
+        assert self.session is not None
+        if self._metrics is None:
+            seen = self._metrics = threading.Event()
+            self.session.declare_subscriber(self.keys.metrics, lambda _sample: seen.set())
+        self._metrics.clear()
+        self._metrics.wait(max(0.0, timeout))
 
     def status(self) -> dict[str, Any] | None:
         assert self.session is not None
@@ -100,7 +113,7 @@ class Project:
             last = self.status() or last
             if last is not None and ok(last):
                 return last
-            time.sleep(1.0)
+            self.metrics_seen(deadline - time.monotonic())
         pytest.fail(f"{what} not within {timeout:.0f} s; last world status: {last}")
 
 
@@ -222,14 +235,12 @@ def test_compose_swarm_carries_on_after_a_robot_container_is_killed(project: Pro
 
     # Progress is visible from the host: the progress service's lines and the snapshot PNG
     # that the world writes into the bind-mounted folder.
-    deadline = time.monotonic() + AFTER_KILL_S
-    while time.monotonic() < deadline:
-        logs = project("logs", "--no-color", "progress")
-        if f"robot_dead robot {dead}" in logs and (project.out / "latest.png").exists():
-            break
-        time.sleep(2.0)
+    compose = [*project.compose, "-f", str(COMPOSE_FILE), "-p", project.name]
+    png = project.out / "latest.png"
+    with LogFollower(compose, "progress", project.env, REPO) as progress:
+        progress.wait_for(f"robot_dead robot {dead}", AFTER_KILL_S, also=png.exists)
+        logs = progress.text
     assert re.search(r"progress t=\s*[\d.]+s\s+robots alive \d", logs), logs[-3000:]
     assert f"robot_dead robot {dead}" in logs, logs[-3000:]
-    png = project.out / "latest.png"
     assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     project.timings["test_s"] = time.monotonic() - t0

@@ -33,6 +33,7 @@ from typing import Any
 
 import pytest
 
+from tests.deploy.follow import LogFollower
 from tests.deploy.test_compose import BASE_IMAGE, COMPOSE_FILE, DEPLOY, REPO, run
 
 pytestmark = [pytest.mark.slow, pytest.mark.docker, pytest.mark.timeout(900)]
@@ -271,15 +272,12 @@ def test_compose_v2_runs_the_demo_and_a_killed_robot_leaves_the_rest_running(
     run([*argv, "up", "-d", "--no-build", "--scale", f"robot={ROBOTS}"], env=env, timeout=300)
     timings["up_s"] = time.monotonic() - t0
 
+    progress = LogFollower(argv, "progress", env, REPO)
+
     def progress_until(pattern: str, what: str) -> str:
-        deadline = time.monotonic() + UP_S
-        while True:
-            logs = run([*argv, "logs", "--no-color", "progress"], env=env)
-            if re.search(pattern, logs):
-                return logs
-            if time.monotonic() > deadline:
-                pytest.fail(f"{what} not within {UP_S:.0f} s; progress log:\n{logs[-3000:]}")
-            time.sleep(2.0)
+        if not progress.wait_for(pattern, UP_S):
+            pytest.fail(f"{what} not within {UP_S:.0f} s; progress log:\n{progress.text[-3000:]}")
+        return progress.text
 
     progress_until(rf"progress t=\s*[\d.]+s\s+robots alive {ROBOTS} ", f"{ROBOTS} robots alive")
     timings["up_to_progress_s"] = time.monotonic() - t0
@@ -306,6 +304,7 @@ def test_compose_v2_runs_the_demo_and_a_killed_robot_leaves_the_rest_running(
     assert after.pop(f"{name}-keys-1") == "exited", after
     assert set(after.values()) == {"running"}, after
 
+    progress.close()
     t_down = time.monotonic()
     run([*argv, "down", "-v", "--remove-orphans"], env=env, timeout=300)
     timings["down_s"] = time.monotonic() - t_down

@@ -3,7 +3,6 @@ the web server's guards, robot telemetry and the world's camera view."""
 
 from __future__ import annotations
 
-import asyncio
 import json
 import math
 from typing import Any
@@ -13,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from robotics.telemetry import MAX_RATE_HZ, Detection, Telemetry
+from robotics.telemetry import REPEAT_S, Detection, Telemetry
 from tests import helpers
 from tests.helpers import RobotClient, Watch, ask, ask_json, assert_steady
 from viewer import parse
@@ -263,8 +262,11 @@ async def test_telemetry_publishes_at_a_bounded_rate_and_sends_the_latest() -> N
         assert last["behavior"] == "b49" and last["detections"] == [[40, 10, 14]]
         assert last["frame_t"] == 12.4
         parse.status(key, dumps(last))  # what the robot sends, the viewer accepts
-        await asyncio.sleep(2.5 / MAX_RATE_HZ)
-        assert len(session.puts) <= 3  # nothing changed: at most the slow repeat
+        # Nothing changed since: the only put still due is the slow repeat (read from the
+        # loop timer it set, rather than by waiting wall time for it).
+        assert telemetry._handle is not None and not telemetry._handle.cancelled()
+        assert telemetry._handle.when() == pytest.approx(telemetry._last + REPEAT_S, abs=0.01)
+        assert len(session.puts) == 2
     finally:
         telemetry.close()
 
