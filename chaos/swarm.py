@@ -19,7 +19,7 @@ from pathlib import Path
 
 from chaos.errors import ChaosError
 from chaos.netns import Topology
-from robotics.launcher import Launcher, free_port, listening
+from robotics.launcher import Launcher, free_port
 from world.protocol import Keys
 from world.security import robot_user
 
@@ -105,9 +105,7 @@ class Swarm:
 
     def net_flags(self, user: str) -> list[str]:
         """How a child joins as `user`: with its credentials, or as a plain client."""
-        if self.launcher.secure:
-            return self.launcher.net_flags(user)
-        return ["--connect", self.router_endpoint, "--mode", "client"]
+        return self.launcher.net_flags(user)
 
     @property
     def observer_listen(self) -> str:
@@ -120,39 +118,23 @@ class Swarm:
         await self.launcher.spawn(
             ROUTER,
             "world.router",
-            [
-                *(
-                    self.net_flags(ROUTER)
-                    if self.launcher.secure
-                    else ["--listen", self.router_endpoint]
-                ),
-                "--log-level",
-                "WARNING",
-            ],
+            [*self.launcher.router_flags(), "--log-level", "WARNING"],
             self._hub(),
         )
 
     async def router_listening(self, timeout: float) -> None:
         """Until the router's socket is bound (ChaosError after `timeout`)."""
-        proto = self.router_endpoint.split("/", 1)[0]
-        deadline = time.monotonic() + timeout
-        while not listening(self.launcher.children[ROUTER].process.pid, self.router_port, proto):
-            if time.monotonic() > deadline or not self.running(ROUTER):
-                raise ChaosError(f"the router at {self.router_endpoint} is not up")
-            await asyncio.sleep(0.05)
+        try:
+            await self.launcher.router_up(self.launcher.children[ROUTER], timeout)
+        except RuntimeError as exc:
+            raise ChaosError(f"the router at {self.router_endpoint} is not up: {exc}") from None
 
     async def start_world(self, resume: bool = False) -> None:
-        hub = self.topology.hub_ip if self.topology else "127.0.0.1"
         source = ["--resume", str(self.checkpoint)] if resume else self.scenario_args
         args = [
             "--world",
             self.launcher.world_name,
-            # A secure world is the router's client and listens on nothing.
-            *(
-                self.net_flags(WORLD)
-                if self.launcher.secure
-                else ["--connect", self.router_endpoint, "--listen", f"tcp/{hub}:0"]
-            ),
+            *self.launcher.world_flags(),
             "--checkpoint",
             str(self.checkpoint),
             *self.world_args,

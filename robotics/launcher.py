@@ -166,16 +166,28 @@ class Launcher:
         self.children[name] = child
         return child
 
+    def router_flags(self) -> list[str]:
+        """Where the router listens: its config's endpoint, or `endpoint` in plain TCP."""
+        return self.net_flags("router") if self.secure else ["--listen", self.endpoint]
+
+    def world_flags(self) -> list[str]:
+        """How the world joins: a secure world is a client and listens on nothing that
+        bypasses the router; a plain one is a peer listening on the router's host."""
+        if self.secure:
+            return self.net_flags("world")
+        return ["--connect", self.endpoint, "--listen", f"tcp/{self.host}:0"]
+
     async def start_router(self) -> Child:
         """The router on `endpoint`, once it accepts connections."""
-        where = self.net_flags("router") if self.secure else ["--listen", self.endpoint]
-        child = await self.spawn("router", "world.router", [*where, "--log-level", "WARNING"])
+        child = await self.spawn(
+            "router", "world.router", [*self.router_flags(), "--log-level", "WARNING"]
+        )
         await self.router_up(child)
         return child
 
-    async def router_up(self, child: Child) -> None:
-        """Until the router's socket is bound (RuntimeError after ROUTER_UP_S)."""
-        deadline = asyncio.get_running_loop().time() + ROUTER_UP_S
+    async def router_up(self, child: Child, timeout: float = ROUTER_UP_S) -> None:
+        """Until the router's socket is bound (RuntimeError after `timeout`)."""
+        deadline = asyncio.get_running_loop().time() + timeout
         proto = self.endpoint.split("/", 1)[0]
         while not listening(child.process.pid, self.port, proto):
             if child.process.returncode is not None:
@@ -188,11 +200,8 @@ class Launcher:
         """The world (and the router first, if it is not running yet)."""
         if "router" not in self.alive():
             await self.start_router()
-        # A secure world is a client: it listens on nothing that bypasses the router.
-        where = self.net_flags("world") if self.secure else [
-            "--connect", self.endpoint, "--listen", "tcp/127.0.0.1:0"
-        ]  # fmt: skip
-        return await self.spawn("world", "world.cli", ["--world", self.world_name, *where, *args])
+        flags = ["--world", self.world_name, *self.world_flags(), *args]
+        return await self.spawn("world", "world.cli", flags)
 
     async def start_robot(self, robot_id: int, args: Sequence[str] = ()) -> Child:
         return await self.spawn(
