@@ -73,7 +73,7 @@ def from_dict(data: dict[str, Any]) -> Simulation:
 
 
 def encode(sim: Simulation) -> bytes:
-    """The checkpoint file's bytes (for `world.outdir.OutDir.write`)."""
+    """The checkpoint file's bytes, as `save` and `world.outdir.OutDir.write` write them."""
     return json.dumps(to_dict(sim)).encode("utf-8")
 
 
@@ -82,8 +82,8 @@ def save(sim: Simulation, path: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(to_dict(sim), f)
+        with os.fdopen(fd, "wb") as f:
+            f.write(encode(sim))
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from world.argtypes import endpoint
+from world.protocol import MAX_ROBOT_ID
 from world.security import DEFAULT_LISTEN, SECURE_TRANSPORTS, Deployment, DeploymentError
 
 
@@ -30,8 +31,8 @@ def robot_ids(text: str) -> list[int]:
             ids += range(int(lo), int(hi or lo) + 1)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a robot id list like 9 or 1-4,9: {text!r}") from None
-    if not ids or min(ids) < 0 or max(ids) > 9999:
-        raise argparse.ArgumentTypeError(f"robot ids must lie in 0..9999: {text!r}")
+    if not ids or min(ids) < 0 or max(ids) > MAX_ROBOT_ID:
+        raise argparse.ArgumentTypeError(f"robot ids must lie in 0..{MAX_ROBOT_ID}: {text!r}")
     return ids
 
 

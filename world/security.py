@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from world.net import LEASE_MS
+from world.protocol import MAX_ROBOT_ID
 
 ROUTER, WORLD, OPERATOR, OBSERVER = "router", "world", "operator", "observer"
 SERVICES = (ROUTER, WORLD, OPERATOR, OBSERVER)
@@ -241,8 +242,8 @@ class Deployment:
         running router must be restarted to admit them."""
         state = self._read()
         for n in robot_ids:
-            if not 0 <= int(n) <= 9999:
-                raise DeploymentError(f"robot id must be in 0..9999, not {n}")
+            if not 0 <= int(n) <= MAX_ROBOT_ID:
+                raise DeploymentError(f"robot id must be in 0..{MAX_ROBOT_ID}, not {n}")
             state["passwords"].setdefault(robot_user(int(n)), secrets.token_urlsafe(24))
             state["robots"] = sorted({*state["robots"], int(n)})
         _write(self.manifest, state)
